@@ -1,0 +1,3 @@
+"""hilloc: guaranteed (set-membership) robot localization with infrastructure sensors."""
+
+__version__ = "0.1.0"

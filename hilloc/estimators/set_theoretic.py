@@ -1,0 +1,375 @@
+"""The set-theoretic localizer of Li et al. 2023 (Sections 5.1-5.6, Appendix B).
+
+The state is a collection of sets that contain the truth: marker sets P_j,
+sensor position sets L_xy,i and heading arcs L_theta,i, the body set P_xy
+and the heading arc P_theta. ``predict`` propagates them through a motion
+model (eq. 6, 7); ``update`` intersects them with what each sensor's
+detections allow (eq. 8-13 and Sec. 5.5, with latent correspondence eq.
+17-21), refines them by the rigid-body distances (eq. 14) and rebuilds body
+and heading (eq. 15, 16), repeating until no set shrinks by more than a
+fraction. Every set operation is an outer approximation (see
+``hilloc.geometry``), so Proposition 1 holds: if the true state is in the
+sets before a step and every noise is inside its bound, it is in them after.
+
+Two sound tightenings beyond the paper: the sector of a detection is cut
+to the bearings that the current sets allow (``bearing_range`` of the two
+sets), which keeps its convex hull close to the curved sector; and the
+unions over correspondences are computed pairwise, never by enumerating
+matchings (``hilloc.estimators.correspondence``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+
+from hilloc.estimators.correspondence import Correspondence, prune
+from hilloc.estimators.motion import MotionModel
+from hilloc.estimators.types import (
+    Detection,
+    LocalizerState,
+    RobotGeometry,
+    SensorModel,
+    SensorState,
+    StepStatus,
+)
+from hilloc.geometry import FULL_CIRCLE, Arc, ConvexPolygon, Interval, bearing_range, hull_of, hull_of_arcs
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """Tuning that trades time for tightness; none of it affects soundness.
+
+    ``update_sensors``: refine L_theta,i and L_xy,i from the detections (False holds them
+    fixed). The update repeats until no set shrinks by more than ``shrink_tolerance``
+    (relative area or width) or ``max_iterations`` passes. Sets are kept to at most
+    ``max_vertices`` vertices by outer simplification. Arcs of sectors are cut into pieces
+    of at most ``arc_step_rad``; rigid-body disks have ``rigid_disk_vertices`` vertices.
+    """
+
+    update_sensors: bool = True
+    max_iterations: int = 10
+    shrink_tolerance: float = 0.01
+    max_vertices: int = 32
+    arc_step_rad: float = math.radians(3.0)
+    rigid_disk_vertices: int = 32
+
+    def __post_init__(self) -> None:
+        if self.max_iterations < 1:
+            raise ValueError(f"LocalizerConfig.max_iterations must be >= 1, got {self.max_iterations}")
+        if not 0 <= self.shrink_tolerance < 1:
+            raise ValueError(f"LocalizerConfig.shrink_tolerance must be in [0, 1), got {self.shrink_tolerance}")
+        if self.max_vertices < 4:
+            raise ValueError(f"LocalizerConfig.max_vertices must be >= 4, got {self.max_vertices}")
+
+
+class _Emptied(Exception):
+    """Internal: a set became empty (carries the status fields)."""
+
+    def __init__(self, emptied: str, cause: str) -> None:
+        super().__init__(emptied, cause)
+        self.emptied = emptied
+        self.cause = cause
+
+
+class SetTheoreticLocalizer:
+    """Guaranteed localization from infrastructure sensors (Li et al. 2023).
+
+    Usage, as with filterpy's filters::
+
+        loc = SetTheoreticLocalizer(markers, sensors, models, geometry, motion)
+        loc.predict(dt_s, control)
+        status = loc.update({sensor_index: [Detection(...), ...], ...})
+        loc.state.body  # P_xy, a ConvexPolygon that contains the robot
+    """
+
+    def __init__(
+        self,
+        markers: Sequence[ConvexPolygon],
+        sensors: Sequence[SensorState],
+        models: Sequence[SensorModel],
+        geometry: RobotGeometry,
+        motion: MotionModel,
+        heading: Arc = FULL_CIRCLE,
+        config: LocalizerConfig | None = None,
+    ) -> None:
+        if len(markers) != geometry.n_markers:
+            raise ValueError(f"{len(markers)} marker sets given for a geometry of {geometry.n_markers} markers")
+        if len(sensors) != len(models):
+            raise ValueError(f"{len(sensors)} sensor states given for {len(models)} sensor models")
+        for j, p in enumerate(markers):
+            if p.is_empty:
+                raise ValueError(f"initial set of marker {j} is empty")
+        for i, s in enumerate(sensors):
+            if s.position.is_empty:
+                raise ValueError(f"initial position set of sensor {i} is empty")
+        self.models = tuple(models)
+        self.geometry = geometry
+        self.motion = motion
+        self.config = config or LocalizerConfig()
+        self._markers = tuple(markers)
+        self._sensors = tuple(sensors)
+        self._heading = heading
+        self._state = self._assemble(self._markers, self._sensors, heading)
+
+    # ----- public interface ---------------------------------------------------------------
+    @property
+    def state(self) -> LocalizerState:
+        """The current sets (immutable values)."""
+        return self._state
+
+    def predict(self, dt_s: float, control: tuple[float, ...] | None = None) -> None:
+        """Propagate the marker sets and heading by ``dt_s`` seconds (eq. 6, 7)."""
+        if not (dt_s >= 0 and math.isfinite(dt_s)):
+            raise ValueError(f"predict needs a finite dt_s >= 0, got {dt_s}")
+        markers, heading = self.motion.propagate(self._markers, self._heading, dt_s, control)
+        self._markers = tuple(self._cap(p) for p in markers)
+        self._heading = heading
+        self._state = self._assemble(self._markers, self._sensors, heading)
+
+    def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> StepStatus:
+        """Intersect the sets with what the detections allow, to a fixed point.
+
+        ``detections_by_sensor`` maps a sensor index to that sensor's unordered detections
+        (latent correspondence). On an empty set the state is left unchanged and the
+        status names the set and the detection that emptied it.
+        """
+        for i, dets in detections_by_sensor.items():
+            if not 0 <= i < len(self.models):
+                raise ValueError(f"detections for sensor {i}, but there are {len(self.models)} sensors")
+            if self.models[i].range_bound_m is not None and any(d.range_m is None for d in dets):
+                raise ValueError(f"sensor {i} measures range, but a detection has range_m=None")
+        markers = list(self._markers)
+        sensors = list(self._sensors)
+        heading = self._heading
+        pairs = 0
+        iterations = 0
+        try:
+            while iterations < self.config.max_iterations:
+                iterations += 1
+                before = _sizes(markers, sensors, heading)
+                pairs = 0
+                for i, dets in detections_by_sensor.items():
+                    if dets:
+                        pairs += self._update_with_sensor(i, list(dets), markers, sensors)
+                self._refine_rigid(markers)
+                heading = self._heading_from_markers(markers, heading)
+                after = _sizes(markers, sensors, heading)
+                if _max_shrink(before, after) <= self.config.shrink_tolerance:
+                    break
+        except _Emptied as e:
+            return StepStatus(False, e.emptied, e.cause, iterations, pairs)
+        self._markers = tuple(self._cap(p) for p in markers)
+        self._sensors = tuple(replace(s, position=self._cap(s.position)) for s in sensors)
+        self._heading = heading
+        self._state = self._assemble(self._markers, self._sensors, heading)
+        return StepStatus(True, iterations=iterations, candidate_pairs=pairs)
+
+    # ----- the steps ----------------------------------------------------------------------
+    def _update_with_sensor(
+        self, i: int, dets: list[Detection], markers: list[ConvexPolygon], sensors: list[SensorState]
+    ) -> int:
+        """One pass of eq. (17)-(21) for sensor i; returns the surviving candidate count."""
+        model = self.models[i]
+        position, heading = sensors[i].position, sensors[i].heading
+        corr = self._correspond(i, dets, markers, position, heading)
+        if self.config.update_sensors:
+            heading = self._update_sensor_heading(i, dets, corr, markers, position, heading)
+            position = self._update_sensor_position(i, dets, corr, markers, position, heading)
+            sensors[i] = SensorState(position, heading)
+        for j in range(len(markers)):
+            if not corr.marker_certain[j]:
+                continue
+            parts = []
+            for q, det in enumerate(dets):
+                if j not in corr.survivors[q]:
+                    continue
+                # eq. (13)/(21), angles cut to the bearings that L_xy,i and P_j allow.
+                bearings = _cut(_measured_direction(det, heading, model), bearing_range(position, markers[j]))
+                if bearings is None:
+                    continue
+                sector = self._sector(det, model, bearings, position, markers[j])
+                parts.append(markers[j] & (position + sector))
+            new = hull_of(parts)
+            if new.is_empty:
+                raise _Emptied(f"marker {j}", f"sensor {i} detections {_describe(dets)}")
+            markers[j] = new
+        return corr.pair_count
+
+    def _correspond(
+        self,
+        i: int,
+        dets: list[Detection],
+        markers: list[ConvexPolygon],
+        position: ConvexPolygon,
+        heading: Arc,
+    ) -> Correspondence:
+        """Candidate matrix of eq. (17)-(18), pruned to the pairs some feasible matching uses."""
+        model = self.models[i]
+        candidates = []
+        for det in dets:
+            row = []
+            direction = _measured_direction(det, heading, model)
+            for p in markers:
+                bearings = _cut(direction, bearing_range(position, p))
+                if bearings is None:
+                    row.append(False)
+                    continue
+                sector = self._sector(det, model, bearings, position, p)
+                row.append(not (p & (position + sector)).is_empty)
+            candidates.append(row)
+        corr = prune(candidates, len(markers), model.clutter, model.all_markers_detected)
+        if corr is None:
+            raise _Emptied(f"sensor {i} correspondence", f"no feasible matching for detections {_describe(dets)}")
+        return corr
+
+    def _update_sensor_heading(
+        self,
+        i: int,
+        dets: list[Detection],
+        corr: Correspondence,
+        markers: list[ConvexPolygon],
+        position: ConvexPolygon,
+        heading: Arc,
+    ) -> Arc:
+        """L_theta,i by eq. (8)-(9) with the unions of eq. (19)."""
+        e_a = self.models[i].bearing_bound_rad
+        for q, det in enumerate(dets):
+            if not corr.detection_certain[q]:
+                continue
+            arcs = []
+            for j in corr.survivors[q]:
+                beta = bearing_range(position, markers[j])
+                if beta.is_full:
+                    arcs = []
+                    break
+                arcs.append(beta.shift(Interval(-det.bearing_rad - e_a, -det.bearing_rad + e_a)))
+            if not arcs:
+                continue
+            new = heading.intersection(hull_of_arcs(arcs))
+            if new is None:
+                raise _Emptied(f"sensor {i} heading", f"detection {q} {_describe([det])}")
+            heading = new
+        return heading
+
+    def _update_sensor_position(
+        self,
+        i: int,
+        dets: list[Detection],
+        corr: Correspondence,
+        markers: list[ConvexPolygon],
+        position: ConvexPolygon,
+        heading: Arc,
+    ) -> ConvexPolygon:
+        """L_xy,i by eq. (10), (12) with the unions of eq. (20)."""
+        model = self.models[i]
+        for q, det in enumerate(dets):
+            if not corr.detection_certain[q]:
+                continue
+            parts = []
+            toward_sensor = _measured_direction(det, heading, model).shift(math.pi)
+            for j in corr.survivors[q]:
+                bearings = _cut(toward_sensor, bearing_range(markers[j], position))
+                if bearings is None:
+                    continue
+                sector = self._sector(det, model, bearings, markers[j], position)
+                parts.append(position & (markers[j] + sector))
+            new = hull_of(parts)
+            if new.is_empty:
+                raise _Emptied(f"sensor {i} position", f"detection {q} {_describe([det])}")
+            position = new
+        return position
+
+    def _refine_rigid(self, markers: list[ConvexPolygon]) -> None:
+        """Eq. (14): ||p_i - p_j|| = r_ij, so P_i within P_j grown by the disk of radius r_ij."""
+        n = len(markers)
+        for a in range(n):
+            for b in range(a + 1, n):
+                r = self.geometry.distance(a, b)
+                disk = ConvexPolygon.disk((0.0, 0.0), r, self.config.rigid_disk_vertices)
+                for s, t in ((a, b), (b, a)):
+                    new = markers[s] & (markers[t] + disk)
+                    if new.is_empty:
+                        raise _Emptied(f"marker {s}", f"rigid distance {r:.3f} m to marker {t}")
+                    markers[s] = new
+
+    def _heading_from_markers(self, markers: list[ConvexPolygon], heading: Arc) -> Arc:
+        """Eq. (16): the direction from marker i to j is p_theta + Delta theta_ij."""
+        n = len(markers)
+        for a in range(n):
+            for b in range(a + 1, n):
+                beta = bearing_range(markers[a], markers[b])
+                if beta.is_full:
+                    continue
+                new = heading.intersection(beta.shift(-self.geometry.direction(a, b)))
+                if new is None:
+                    raise _Emptied("robot heading", f"bearing from marker {a} to marker {b}")
+                heading = new
+        return heading
+
+    # ----- helpers ------------------------------------------------------------------------
+    def _sector(
+        self, det: Detection, model: SensorModel, bearings: Arc, origin_set: ConvexPolygon, target_set: ConvexPolygon
+    ) -> ConvexPolygon:
+        """The (annular) sector of Fig. 5 relative to the origin, as an outer polygon.
+
+        For angle-only sensors the cone is cut at the largest distance between the two sets,
+        which loses nothing of their Minkowski combination.
+        """
+        if model.range_bound_m is not None and det.range_m is not None:
+            r_min, r_max = det.range_m - model.range_bound_m, det.range_m + model.range_bound_m
+        else:
+            r_min, r_max = 0.0, _max_distance(origin_set, target_set)
+        return ConvexPolygon.annular_sector((0.0, 0.0), r_min, r_max, bearings, self.config.arc_step_rad)
+
+    def _cap(self, p: ConvexPolygon) -> ConvexPolygon:
+        return p.simplify_outer(self.config.max_vertices) if len(p) > self.config.max_vertices else p
+
+    def _assemble(
+        self, markers: tuple[ConvexPolygon, ...], sensors: tuple[SensorState, ...], heading: Arc
+    ) -> LocalizerState:
+        """Eq. (15): the body set is the hull of the marker sets, grown by the body radius."""
+        body = hull_of(markers)
+        if self.geometry.body_radius_m > 0:
+            body = body + ConvexPolygon.disk((0.0, 0.0), self.geometry.body_radius_m, self.config.rigid_disk_vertices)
+        return LocalizerState(markers, sensors, heading, body)
+
+
+def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc:
+    """World directions alpha + L_theta +- e_a consistent with a bearing (eq. 13, 18)."""
+    e_a = model.bearing_bound_rad
+    return heading.shift(Interval(det.bearing_rad - e_a, det.bearing_rad + e_a))
+
+
+def _cut(direction: Arc, allowed: Arc) -> Arc | None:
+    return direction.intersection(allowed)
+
+
+def _max_distance(a: ConvexPolygon, b: ConvexPolygon) -> float:
+    far = max(math.hypot(px - qx, py - qy) for px, py in a.points for qx, qy in b.points)
+    return far * (1 + 1e-12) + 1e-9
+
+
+def _sizes(markers, sensors, heading) -> list[float]:
+    sizes = [p.area for p in markers]
+    sizes += [s.position.area for s in sensors]
+    sizes += [s.heading.width for s in sensors]
+    sizes.append(heading.width)
+    return sizes
+
+
+def _max_shrink(before: list[float], after: list[float]) -> float:
+    shrink = 0.0
+    for b, a in zip(before, after, strict=True):
+        if b > 0:
+            shrink = max(shrink, (b - a) / b)
+    return shrink
+
+
+def _describe(dets: Sequence[Detection]) -> str:
+    return ", ".join(
+        f"(bearing {math.degrees(d.bearing_rad):.2f} deg"
+        + (f", range {d.range_m:.3f} m)" if d.range_m is not None else ")")
+        for d in dets
+    )

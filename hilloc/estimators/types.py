@@ -1,0 +1,120 @@
+"""Values shared by every estimator: detections, sensor models, robot geometry, step status."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from hilloc.geometry import Arc, ConvexPolygon
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    """One detection of an unidentified marker, in the sensor's frame.
+
+    ``bearing_rad`` is counter-clockwise from the sensor's heading; ``range_m`` is None for
+    angle-only sensors (monocular cameras).
+    """
+
+    bearing_rad: float
+    range_m: float | None = None
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.bearing_rad):
+            raise ValueError(f"Detection.bearing_rad must be finite, got {self.bearing_rad}")
+        if self.range_m is not None and not (math.isfinite(self.range_m) and self.range_m >= 0):
+            raise ValueError(f"Detection.range_m must be a finite distance >= 0, got {self.range_m}")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorModel:
+    """A sensor's noise bounds and what its detector promises (Li et al. 2023, eq. 5).
+
+    ``bearing_bound_rad`` is e_a and ``range_bound_m`` is e_r (None: angle-only sensor).
+    Every sensor has its own bounds. ``clutter``: detections may be of no marker at all;
+    ``all_markers_detected``: every marker appears among this sensor's detections. The
+    paper assumes neither (no clutter, markers may be missed).
+    """
+
+    bearing_bound_rad: float
+    range_bound_m: float | None = None
+    clutter: bool = False
+    all_markers_detected: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.bearing_bound_rad >= 0 and self.bearing_bound_rad < math.pi / 2):
+            raise ValueError(f"SensorModel.bearing_bound_rad must be in [0, pi/2), got {self.bearing_bound_rad}")
+        if self.range_bound_m is not None and not self.range_bound_m >= 0:
+            raise ValueError(f"SensorModel.range_bound_m must be >= 0, got {self.range_bound_m}")
+        if self.clutter and not self.all_markers_detected:
+            # With clutter and possible misses no detection is ever known to be a marker.
+            raise ValueError("SensorModel: clutter=True needs all_markers_detected=True, else no update is possible")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorState:
+    """Uncertainty of one stationary sensor: position set L_xy,i and heading arc L_theta,i."""
+
+    position: ConvexPolygon
+    heading: Arc
+
+
+@dataclass(frozen=True, slots=True)
+class RobotGeometry:
+    """Markers rigidly fixed on the robot and the robot's extent.
+
+    ``marker_offsets_m``: each marker's (x forward, y left) in the body frame, from the
+    reference point (the rear-axle centre for the bicycle model, the centre of an
+    omnidirectional robot). The body is assumed to lie in the hull of the markers grown by
+    ``body_radius_m`` (eq. 15; Sec. 6.5 uses one central marker and the body disk).
+    """
+
+    marker_offsets_m: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
+    body_radius_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.marker_offsets_m:
+            raise ValueError("RobotGeometry needs at least one marker")
+        if self.body_radius_m < 0:
+            raise ValueError(f"RobotGeometry.body_radius_m must be >= 0, got {self.body_radius_m}")
+
+    @property
+    def n_markers(self) -> int:
+        return len(self.marker_offsets_m)
+
+    def distance(self, i: int, j: int) -> float:
+        """r_ij of eq. (14)."""
+        (xi, yi), (xj, yj) = self.marker_offsets_m[i], self.marker_offsets_m[j]
+        return math.hypot(xj - xi, yj - yi)
+
+    def direction(self, i: int, j: int) -> float:
+        """Delta theta_ij of eq. (16): the body-frame angle of the vector from marker i to j."""
+        (xi, yi), (xj, yj) = self.marker_offsets_m[i], self.marker_offsets_m[j]
+        return math.atan2(yj - yi, xj - xi)
+
+
+@dataclass(frozen=True, slots=True)
+class LocalizerState:
+    """The sets that contain the truth: markers P_j, sensors L_i, body P_xy, heading P_theta."""
+
+    markers: tuple[ConvexPolygon, ...]
+    sensors: tuple[SensorState, ...]
+    heading: Arc
+    body: ConvexPolygon
+
+
+@dataclass(frozen=True, slots=True)
+class StepStatus:
+    """The outcome of one update.
+
+    ``ok`` is False when a set came out empty: a bound or an assumption was violated.
+    ``emptied`` names the set (e.g. "marker 0", "sensor 2 heading") and ``cause`` the
+    measurement that emptied it; the estimator's state is then left as it was before the
+    update, for the caller to decide (report, re-initialise).
+    """
+
+    ok: bool
+    emptied: str | None = None
+    cause: str | None = None
+    iterations: int = 0
+    candidate_pairs: int = 0

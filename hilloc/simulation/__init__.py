@@ -1,0 +1,1 @@
+"""Simulated worlds for tests, benchmarks and ``hilloc simulate``: truth and bounded noise."""
