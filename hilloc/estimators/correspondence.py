@@ -48,6 +48,9 @@ class Correspondence:
     survivors: tuple[tuple[int, ...], ...]
     detection_certain: tuple[bool, ...]
     marker_certain: tuple[bool, ...]
+    #: How many feasibility problems (each at most two bipartite matchings) were solved:
+    #: at most 1 + |C| + #detections + #markers, never the number of matchings.
+    problems_solved: int = 0
 
     @property
     def pair_count(self) -> int:
@@ -68,33 +71,28 @@ def prune(
     n_q = len(candidates)
     adjacency = [[j for j in range(n_markers) if candidates[q][j]] for q in range(n_q)]
     must_cover_detections = not clutter
-    if not _feasible(adjacency, n_markers, set(), set(), must_cover_detections, all_markers_detected):
+    solved = 0
+
+    def feasible(removed_q: set[int], removed_j: set[int]) -> bool:
+        nonlocal solved
+        solved += 1
+        return _feasible(adjacency, n_markers, removed_q, removed_j, must_cover_detections, all_markers_detected)
+
+    if not feasible(set(), set()):
         return None
     survivors = []
     for q in range(n_q):
-        kept = tuple(
-            j
-            for j in adjacency[q]
-            if _feasible(adjacency, n_markers, {q}, {j}, must_cover_detections, all_markers_detected)
-        )
+        kept = tuple(j for j in adjacency[q] if feasible({q}, {j}))
         survivors.append(kept)
     if must_cover_detections:
         detection_certain = tuple(True for _ in range(n_q))
     else:
-        detection_certain = tuple(
-            bool(survivors[q])
-            and not _feasible(adjacency, n_markers, {q}, set(), must_cover_detections, all_markers_detected)
-            for q in range(n_q)
-        )
+        detection_certain = tuple(bool(survivors[q]) and not feasible({q}, set()) for q in range(n_q))
     if all_markers_detected:
         marker_certain = tuple(True for _ in range(n_markers))
     else:
-        marker_certain = tuple(
-            any(j in s for s in survivors)
-            and not _feasible(adjacency, n_markers, set(), {j}, must_cover_detections, all_markers_detected)
-            for j in range(n_markers)
-        )
-    return Correspondence(tuple(survivors), detection_certain, marker_certain)
+        marker_certain = tuple(any(j in s for s in survivors) and not feasible(set(), {j}) for j in range(n_markers))
+    return Correspondence(tuple(survivors), detection_certain, marker_certain, solved)
 
 
 def _feasible(

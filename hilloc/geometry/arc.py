@@ -78,8 +78,11 @@ class Arc:
     def __contains__(self, angle: float) -> bool:
         if self.is_full:
             return True
+        # Generous by the rounding of the reduction, so that an endpoint computed as
+        # start + width by the caller still counts as inside.
+        slack = _WRAP_SLACK * (4.0 + abs(angle))
         offset = (angle - self.start) % TWO_PI
-        return offset <= self.width or offset >= TWO_PI - _WRAP_SLACK * 8
+        return offset <= self.width + slack or offset >= TWO_PI - slack
 
     def as_interval(self) -> Interval:
         """The arc as a real interval [start, start + width] of unwrapped angles."""

@@ -37,7 +37,7 @@ Point = tuple[float, float]
 class ConvexPolygon:
     """A convex polygon (or point, segment, empty set) in the plane."""
 
-    __slots__ = ("_pts", "_area", "_array")
+    __slots__ = ("_pts", "_area", "_array", "_scale_cache")
 
     def __init__(self, vertices: Iterable[Sequence[float]] | np.ndarray) -> None:
         """Wrap vertices that are already convex and counter-clockwise (use ``hull`` otherwise)."""
@@ -46,6 +46,7 @@ class ConvexPolygon:
         self._pts: tuple[Point, ...] = tuple((float(x), float(y)) for x, y in vertices)
         self._area: float | None = None
         self._array: np.ndarray | None = None
+        self._scale_cache: float | None = None
 
     @classmethod
     def _wrap(cls, pts: list[Point] | tuple[Point, ...]) -> ConvexPolygon:
@@ -53,6 +54,7 @@ class ConvexPolygon:
         out._pts = tuple(pts)
         out._area = None
         out._array = None
+        out._scale_cache = None
         return out
 
     # ----- constructors -----------------------------------------------------------------
@@ -66,7 +68,8 @@ class ConvexPolygon:
         if not (xmin <= xmax and ymin <= ymax):
             raise ValueError(f"box needs xmin <= xmax and ymin <= ymax, got {xmin, ymin, xmax, ymax}")
         g = GUARD
-        return cls._wrap(((xmin - g, ymin - g), (xmax + g, ymin - g), (xmax + g, ymax + g), (xmin - g, ymax + g)))
+        x0, y0, x1, y1 = float(xmin) - g, float(ymin) - g, float(xmax) + g, float(ymax) + g
+        return cls._wrap(((x0, y0), (x1, y0), (x1, y1), (x0, y1)))
 
     @classmethod
     def hull(cls, points: Iterable[Sequence[float]] | np.ndarray) -> ConvexPolygon:
@@ -189,7 +192,10 @@ class ConvexPolygon:
         return min(xs), min(ys), max(xs), max(ys)
 
     def _scale(self) -> float:
-        return 1.0 + max((abs(x) + abs(y) for x, y in self._pts), default=0.0)
+        """1 + the largest |x| + |y| of a vertex: the magnitude that rounding errors scale with."""
+        if self._scale_cache is None:
+            self._scale_cache = 1.0 + max((abs(x) + abs(y) for x, y in self._pts), default=0.0)
+        return self._scale_cache
 
     # ----- predicates ------------------------------------------------------------------------
     def contains(self, point: Sequence[float], tol: float = 0.0) -> bool:
@@ -284,24 +290,39 @@ class ConvexPolygon:
         p0, pe = _edges_from_bottom(p)
         q0, qe = _edges_from_bottom(q)
         x, y = p0[0] + q0[0], p0[1] + q0[1]
+        if not pe and not qe:
+            return ConvexPolygon._wrap([(x, y)])
+        tol = _REL_TOL * (self._scale() + other._scale())
         out: list[Point] = [(x, y)]
+        last = None
         i = j = 0
         while i < len(pe) or j < len(qe):
-            if j == len(qe):
-                take_p = True
-            elif i == len(pe):
-                take_p = False
-            else:
-                take_p = _angle_before(pe[i], qe[j])
-            ex, ey = pe[i] if take_p else qe[j]
-            if take_p:
+            if j == len(qe) or (i < len(pe) and _angle_before(pe[i], qe[j])):
+                ex, ey = pe[i]
                 i += 1
             else:
+                ex, ey = qe[j]
                 j += 1
             x, y = x + ex, y + ey
-            out.append((x, y))
+            # An edge parallel to the previous one extends it (the vertex between would be
+            # within rounding of the line).
+            if (
+                last is not None
+                and abs(last[0] * ey - last[1] * ex) <= tol * (abs(ex) + abs(ey))
+                and (last[0] * ex + last[1] * ey > 0)
+            ):
+                out[-1] = (x, y)
+                last = (last[0] + ex, last[1] + ey)
+            else:
+                out.append((x, y))
+                last = (ex, ey)
         out.pop()  # the walk returns to its start
-        return ConvexPolygon._wrap(_drop_collinear(out, _REL_TOL * (self._scale() + other._scale())))
+        if len(out) >= 3:
+            # The first and last edges may be parallel too.
+            (ax, ay), (bx, by), (cx, cy) = out[-1], out[0], out[1]
+            if abs((bx - ax) * (cy - by) - (by - ay) * (cx - bx)) <= tol * (abs(cx - ax) + abs(cy - ay)):
+                out.pop(0)
+        return ConvexPolygon._wrap(out)
 
     __add__ = minkowski
 
@@ -356,27 +377,36 @@ def hull_of(polygons: Iterable[ConvexPolygon]) -> ConvexPolygon:
 
 def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     """Directions of t - o for o in ``origin_set``, t in ``target_set`` (beta_min, beta_max of
-    Li et al. 2023 eq. 9). The whole circle when the sets touch or overlap."""
-    if origin_set.is_empty or target_set.is_empty:
+    Li et al. 2023 eq. 9). The whole circle when the sets touch or overlap.
+
+    The difference set is the hull of the vertex differences, so its extreme directions are
+    among theirs; if those all fit in a wedge narrower than pi the set misses the origin.
+    """
+    o_pts, t_pts = origin_set.points, target_set.points
+    if not o_pts or not t_pts:
         raise ValueError("bearing_range of an empty set")
-    diff = target_set.minkowski(-origin_set)
-    pts = diff.points
-    tol = _REL_TOL * diff._scale()
-    if _contains(pts, 0.0, 0.0, 16 * tol):
-        return FULL_CIRCLE
-    n = len(pts)
-    ref = math.atan2(sum(p[1] for p in pts) / n, sum(p[0] for p in pts) / n)
+    tol = _REL_TOL * (origin_set._scale() + target_set._scale())
+    ox, oy = origin_set.centroid
+    tx, ty = target_set.centroid
+    ref = math.atan2(ty - oy, tx - ox)
     lo = hi = 0.0
     dmin = math.inf
-    for x, y in pts:
-        rel = math.remainder(math.atan2(y, x) - ref, TWO_PI)
-        lo, hi = min(lo, rel), max(hi, rel)
-        dmin = min(dmin, math.hypot(x, y))
-    # A segment passing near the origin may still span almost pi: fall back to full.
-    if hi - lo >= math.pi:
+    atan2, remainder, hypot = math.atan2, math.remainder, math.hypot
+    for px, py in t_pts:
+        for qx, qy in o_pts:
+            dx, dy = px - qx, py - qy
+            rel = remainder(atan2(dy, dx) - ref, TWO_PI)
+            if rel < lo:
+                lo = rel
+            elif rel > hi:
+                hi = rel
+            d = hypot(dx, dy)
+            if d < dmin:
+                dmin = d
+    if dmin <= 16 * tol or hi - lo >= math.pi - 1e-9:
         return FULL_CIRCLE
-    # The direction of a vertex at distance d is known to ~tol/d: widen by that, and by ulps.
-    margin = 8 * tol / max(dmin, tol) + 1e-15
+    # The direction of a difference of length d is known to ~tol/d: widen by that, and by ulps.
+    margin = 8 * tol / dmin + 1e-15
     return Arc.from_bounds(ref + lo - margin, ref + hi + margin)
 
 
