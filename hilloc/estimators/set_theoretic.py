@@ -207,6 +207,10 @@ class SetTheoreticLocalizer:
     ) -> Correspondence:
         """Candidate matrix of eq. (17)-(18), pruned to the pairs some feasible matching uses."""
         model = self.models[i]
+        if len(markers) == 1 and not model.clutter:
+            # Every detection must be of the one marker: test (17) could only find an empty
+            # set earlier, which the update reports anyway (a superset of candidates is sound).
+            return self._checked(i, dets, prune([[True]] * len(dets), 1))
         candidates = []
         for det in dets:
             row = []
@@ -220,6 +224,10 @@ class SetTheoreticLocalizer:
                 row.append(not (p & (position + sector)).is_empty)
             candidates.append(row)
         corr = prune(candidates, len(markers), model.clutter, model.all_markers_detected)
+        return self._checked(i, dets, corr)
+
+    @staticmethod
+    def _checked(i: int, dets: list[Detection], corr: Correspondence | None) -> Correspondence:
         if corr is None:
             raise _Emptied(f"sensor {i} correspondence", f"no feasible matching for detections {_describe(dets)}")
         return corr

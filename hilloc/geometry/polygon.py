@@ -293,29 +293,21 @@ class ConvexPolygon:
         if not pe and not qe:
             return ConvexPolygon._wrap([(x, y)])
         tol = _REL_TOL * (self._scale() + other._scale())
+        # From the bottom vertex the edge directions of a CCW polygon increase through [0, 2pi);
+        # sorting both lists of edges by direction walks the boundary of the sum.
+        edges = sorted(pe + qe)
         out: list[Point] = [(x, y)]
-        last = None
-        i = j = 0
-        while i < len(pe) or j < len(qe):
-            if j == len(qe) or (i < len(pe) and _angle_before(pe[i], qe[j])):
-                ex, ey = pe[i]
-                i += 1
-            else:
-                ex, ey = qe[j]
-                j += 1
+        lx = ly = 0.0
+        for _, ex, ey in edges:
             x, y = x + ex, y + ey
             # An edge parallel to the previous one extends it (the vertex between would be
             # within rounding of the line).
-            if (
-                last is not None
-                and abs(last[0] * ey - last[1] * ex) <= tol * (abs(ex) + abs(ey))
-                and (last[0] * ex + last[1] * ey > 0)
-            ):
+            if abs(lx * ey - ly * ex) <= tol * (abs(ex) + abs(ey)) and lx * ex + ly * ey > 0:
                 out[-1] = (x, y)
-                last = (last[0] + ex, last[1] + ey)
+                lx, ly = lx + ex, ly + ey
             else:
                 out.append((x, y))
-                last = (ex, ey)
+                lx, ly = ex, ey
         out.pop()  # the walk returns to its start
         if len(out) >= 3:
             # The first and last edges may be parallel too.
@@ -388,21 +380,24 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     tol = _REL_TOL * (origin_set._scale() + target_set._scale())
     ox, oy = origin_set.centroid
     tx, ty = target_set.centroid
-    ref = math.atan2(ty - oy, tx - ox)
+    rx, ry = tx - ox, ty - oy  # a direction inside the difference set
+    ref = math.atan2(ry, rx)
     lo = hi = 0.0
-    dmin = math.inf
-    atan2, remainder, hypot = math.atan2, math.remainder, math.hypot
+    d2min = math.inf
+    atan2 = math.atan2
     for px, py in t_pts:
         for qx, qy in o_pts:
             dx, dy = px - qx, py - qy
-            rel = remainder(atan2(dy, dx) - ref, TWO_PI)
+            # Angle of d relative to r, in (-pi, pi].
+            rel = atan2(rx * dy - ry * dx, rx * dx + ry * dy)
             if rel < lo:
                 lo = rel
             elif rel > hi:
                 hi = rel
-            d = hypot(dx, dy)
-            if d < dmin:
-                dmin = d
+            d2 = dx * dx + dy * dy
+            if d2 < d2min:
+                d2min = d2
+    dmin = math.sqrt(d2min)
     if dmin <= 16 * tol or hi - lo >= math.pi - 1e-9:
         return FULL_CIRCLE
     # The direction of a difference of length d is known to ~tol/d: widen by that, and by ulps.
@@ -577,27 +572,18 @@ def _signed_area(pts: Sequence[Point]) -> float:
     return 0.5 * total
 
 
-def _edges_from_bottom(pts: Sequence[Point]) -> tuple[Point, list[Point]]:
-    """The bottom-most (then left-most) vertex and the non-zero edge vectors from it, CCW."""
+def _edges_from_bottom(pts: Sequence[Point]) -> tuple[Point, list[tuple[float, float, float]]]:
+    """The bottom-most (then left-most) vertex and the non-zero edges from it, CCW, each as
+    (direction in [0, 2pi), dx, dy)."""
     n = len(pts)
-    start = min(range(n), key=lambda k: (pts[k][1], pts[k][0]))
+    start = min((y, x, k) for k, (x, y) in enumerate(pts))[2]
     edges = []
-    for k in range(n):
-        x0, y0 = pts[(start + k) % n]
-        x1, y1 = pts[(start + k + 1) % n]
-        if x1 != x0 or y1 != y0:
-            edges.append((x1 - x0, y1 - y0))
+    atan2 = math.atan2
+    for k in range(start, start + n):
+        x0, y0 = pts[k % n]
+        x1, y1 = pts[(k + 1) % n]
+        dx, dy = x1 - x0, y1 - y0
+        if dx != 0.0 or dy != 0.0:
+            a = atan2(dy, dx)
+            edges.append((a + TWO_PI if a < 0 else a, dx, dy))
     return pts[start], edges
-
-
-def _half(e: Point) -> int:
-    """0 for directions in [0, pi), 1 for [pi, 2pi)."""
-    return 0 if (e[1] > 0 or (e[1] == 0 and e[0] > 0)) else 1
-
-
-def _angle_before(a: Point, b: Point) -> bool:
-    """Whether direction a comes no later than b, counting angles from 0 in [0, 2pi)."""
-    ha, hb = _half(a), _half(b)
-    if ha != hb:
-        return ha < hb
-    return a[0] * b[1] - a[1] * b[0] >= 0
