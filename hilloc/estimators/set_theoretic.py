@@ -174,9 +174,12 @@ class SetTheoreticLocalizer:
         model = self.models[i]
         position, heading = sensors[i].position, sensors[i].heading
         corr = self._correspond(i, dets, markers, position, heading)
+        # Bearings from L_xy,i to each P_j (eq. 9). The sensor updates below only shrink
+        # L_xy,i, so these stay valid (outer) for the whole pass.
+        bearings_to = {j: bearing_range(position, markers[j]) for s in corr.survivors for j in s}
         if self.config.update_sensors:
-            heading = self._update_sensor_heading(i, dets, corr, markers, position, heading)
-            position = self._update_sensor_position(i, dets, corr, markers, position, heading)
+            heading = self._update_sensor_heading(i, dets, corr, bearings_to, heading)
+            position = self._update_sensor_position(i, dets, corr, bearings_to, markers, position, heading)
             sensors[i] = SensorState(position, heading)
         for j in range(len(markers)):
             if not corr.marker_certain[j]:
@@ -186,7 +189,7 @@ class SetTheoreticLocalizer:
                 if j not in corr.survivors[q]:
                     continue
                 # eq. (13)/(21), angles cut to the bearings that L_xy,i and P_j allow.
-                bearings = _cut(_measured_direction(det, heading, model), bearing_range(position, markers[j]))
+                bearings = _cut(_measured_direction(det, heading, model), bearings_to[j])
                 if bearings is None:
                     continue
                 sector = self._sector(det, model, bearings, position, markers[j])
@@ -237,8 +240,7 @@ class SetTheoreticLocalizer:
         i: int,
         dets: list[Detection],
         corr: Correspondence,
-        markers: list[ConvexPolygon],
-        position: ConvexPolygon,
+        bearings_to: dict[int, Arc],
         heading: Arc,
     ) -> Arc:
         """L_theta,i by eq. (8)-(9) with the unions of eq. (19)."""
@@ -248,7 +250,7 @@ class SetTheoreticLocalizer:
                 continue
             arcs = []
             for j in corr.survivors[q]:
-                beta = bearing_range(position, markers[j])
+                beta = bearings_to[j]
                 if beta.is_full:
                     arcs = []
                     break
@@ -266,6 +268,7 @@ class SetTheoreticLocalizer:
         i: int,
         dets: list[Detection],
         corr: Correspondence,
+        bearings_to: dict[int, Arc],
         markers: list[ConvexPolygon],
         position: ConvexPolygon,
         heading: Arc,
@@ -278,7 +281,8 @@ class SetTheoreticLocalizer:
             parts = []
             toward_sensor = _measured_direction(det, heading, model).shift(math.pi)
             for j in corr.survivors[q]:
-                bearings = _cut(toward_sensor, bearing_range(markers[j], position))
+                # Directions from P_j back to L_xy,i are those from L_xy,i to P_j, turned by pi.
+                bearings = _cut(toward_sensor, bearings_to[j].shift(math.pi))
                 if bearings is None:
                     continue
                 sector = self._sector(det, model, bearings, markers[j], position)
@@ -337,11 +341,7 @@ class SetTheoreticLocalizer:
     def _assemble(
         self, markers: tuple[ConvexPolygon, ...], sensors: tuple[SensorState, ...], heading: Arc
     ) -> LocalizerState:
-        """Eq. (15): the body set is the hull of the marker sets, grown by the body radius."""
-        body = hull_of(markers)
-        if self.geometry.body_radius_m > 0:
-            body = body + ConvexPolygon.disk((0.0, 0.0), self.geometry.body_radius_m, self.config.rigid_disk_vertices)
-        return LocalizerState(markers, sensors, heading, body)
+        return LocalizerState(markers, sensors, heading, self.geometry.body_radius_m, self.config.rigid_disk_vertices)
 
 
 def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc:

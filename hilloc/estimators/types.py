@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
-from hilloc.geometry import Arc, ConvexPolygon
+from hilloc.geometry import Arc, ConvexPolygon, hull_of
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,14 +94,24 @@ class RobotGeometry:
         return math.atan2(yj - yi, xj - xi)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class LocalizerState:
-    """The sets that contain the truth: markers P_j, sensors L_i, body P_xy, heading P_theta."""
+    """The sets that contain the truth: markers P_j, sensors L_i, heading P_theta, and the
+    body P_xy (eq. 15: hull of the marker sets grown by the body radius; computed on first
+    use, since a loop that predicts and updates needs it once per step)."""
 
     markers: tuple[ConvexPolygon, ...]
     sensors: tuple[SensorState, ...]
     heading: Arc
-    body: ConvexPolygon
+    body_radius_m: float = 0.0
+    body_disk_vertices: int = 32
+
+    @cached_property
+    def body(self) -> ConvexPolygon:
+        body = hull_of(self.markers)
+        if self.body_radius_m > 0:
+            body = body + ConvexPolygon.disk((0.0, 0.0), self.body_radius_m, self.body_disk_vertices)
+        return body
 
 
 @dataclass(frozen=True, slots=True)

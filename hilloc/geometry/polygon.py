@@ -37,7 +37,7 @@ Point = tuple[float, float]
 class ConvexPolygon:
     """A convex polygon (or point, segment, empty set) in the plane."""
 
-    __slots__ = ("_pts", "_area", "_array", "_scale_cache")
+    __slots__ = ("_pts", "_area", "_array", "_bounds", "_edges")
 
     def __init__(self, vertices: Iterable[Sequence[float]] | np.ndarray) -> None:
         """Wrap vertices that are already convex and counter-clockwise (use ``hull`` otherwise)."""
@@ -46,7 +46,8 @@ class ConvexPolygon:
         self._pts: tuple[Point, ...] = tuple((float(x), float(y)) for x, y in vertices)
         self._area: float | None = None
         self._array: np.ndarray | None = None
-        self._scale_cache: float | None = None
+        self._bounds: tuple[float, float, float, float] | None = None
+        self._edges: tuple[Point, list[tuple[float, float, float]]] | None = None
 
     @classmethod
     def _wrap(cls, pts: list[Point] | tuple[Point, ...]) -> ConvexPolygon:
@@ -54,7 +55,8 @@ class ConvexPolygon:
         out._pts = tuple(pts)
         out._area = None
         out._array = None
-        out._scale_cache = None
+        out._bounds = None
+        out._edges = None
         return out
 
     # ----- constructors -----------------------------------------------------------------
@@ -185,17 +187,25 @@ class ConvexPolygon:
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax)."""
-        if not self._pts:
-            raise ValueError("an empty polygon has no bounds")
-        xs = [p[0] for p in self._pts]
-        ys = [p[1] for p in self._pts]
-        return min(xs), min(ys), max(xs), max(ys)
+        if self._bounds is None:
+            if not self._pts:
+                raise ValueError("an empty polygon has no bounds")
+            xs = [p[0] for p in self._pts]
+            ys = [p[1] for p in self._pts]
+            self._bounds = (min(xs), min(ys), max(xs), max(ys))
+        return self._bounds
 
     def _scale(self) -> float:
-        """1 + the largest |x| + |y| of a vertex: the magnitude that rounding errors scale with."""
-        if self._scale_cache is None:
-            self._scale_cache = 1.0 + max((abs(x) + abs(y) for x, y in self._pts), default=0.0)
-        return self._scale_cache
+        """An upper bound of 1 + |x| + |y| over the vertices: what rounding errors scale with."""
+        if not self._pts:
+            return 1.0
+        xmin, ymin, xmax, ymax = self.bounds
+        return 1.0 + max(-xmin, xmax) + max(-ymin, ymax)
+
+    def _bottom_edges(self) -> tuple[Point, list[tuple[float, float, float]]]:
+        if self._edges is None:
+            self._edges = _edges_from_bottom(self._pts)
+        return self._edges
 
     # ----- predicates ------------------------------------------------------------------------
     def contains(self, point: Sequence[float], tol: float = 0.0) -> bool:
@@ -248,8 +258,12 @@ class ConvexPolygon:
         qxmin, qymin, qxmax, qymax = other.bounds
         if pxmin > qxmax + tol or qxmin > pxmax + tol or pymin > qymax + tol or qymin > pymax + tol:
             return ConvexPolygon.empty()
+        if len(q) > len(p):
+            p, q = q, p  # clip by the polygon with fewer edges: fewer passes
         out = list(p)
         nq = len(q)
+        # The subject's bounding box: an edge line that leaves the whole box inside cannot cut.
+        bx0, by0, bx1, by1 = (pxmin, pymin, pxmax, pymax) if p is self._pts else (qxmin, qymin, qxmax, qymax)
         for k in range(nq):
             ax, ay = q[k]
             bx, by = q[(k + 1) % nq]
@@ -258,6 +272,11 @@ class ConvexPolygon:
             if length == 0.0:
                 continue
             nx, ny = -ey / length, ex / length  # inward unit normal of a CCW edge
+            # The box corner deepest on the outer side of the line.
+            cx = bx0 if nx > 0 else bx1
+            cy = by0 if ny > 0 else by1
+            if (cx - ax) * nx + (cy - ay) * ny >= -tol:
+                continue
             dist = [(x - ax) * nx + (y - ay) * ny for x, y in out]
             if min(dist) >= -tol:
                 continue
@@ -287,8 +306,8 @@ class ConvexPolygon:
         p, q = self._pts, other._pts
         if not p or not q:
             return ConvexPolygon.empty()
-        p0, pe = _edges_from_bottom(p)
-        q0, qe = _edges_from_bottom(q)
+        p0, pe = self._bottom_edges()
+        q0, qe = other._bottom_edges()
         x, y = p0[0] + q0[0], p0[1] + q0[1]
         if not pe and not qe:
             return ConvexPolygon._wrap([(x, y)])
@@ -573,17 +592,23 @@ def _signed_area(pts: Sequence[Point]) -> float:
 
 
 def _edges_from_bottom(pts: Sequence[Point]) -> tuple[Point, list[tuple[float, float, float]]]:
-    """The bottom-most (then left-most) vertex and the non-zero edges from it, CCW, each as
-    (direction in [0, 2pi), dx, dy)."""
+    """The bottom-most (then left-most) vertex and the non-zero edges, each as (direction in
+    [0, 2pi), dx, dy). That vertex starts the edge of least direction (ties: lowest start)."""
     n = len(pts)
-    start = min((y, x, k) for k, (x, y) in enumerate(pts))[2]
     edges = []
     atan2 = math.atan2
-    for k in range(start, start + n):
-        x0, y0 = pts[k % n]
-        x1, y1 = pts[(k + 1) % n]
+    best = None
+    x1, y1 = pts[0]
+    for k in range(n - 1, -1, -1):
+        x0, y0 = pts[k]
         dx, dy = x1 - x0, y1 - y0
         if dx != 0.0 or dy != 0.0:
             a = atan2(dy, dx)
-            edges.append((a + TWO_PI if a < 0 else a, dx, dy))
-    return pts[start], edges
+            if a < 0:
+                a += TWO_PI
+            edges.append((a, dx, dy))
+            key = (a, y0, x0)
+            if best is None or key < best[0]:
+                best = (key, k)
+        x1, y1 = x0, y0
+    return (pts[best[1]] if best is not None else pts[0]), edges
