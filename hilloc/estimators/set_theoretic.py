@@ -43,14 +43,15 @@ class LocalizerConfig:
 
     ``update_sensors``: refine L_theta,i and L_xy,i from the detections (False holds them
     fixed). The update repeats until no set shrinks by more than ``shrink_tolerance``
-    (relative area or width) or ``max_iterations`` passes. Sets are kept to at most
+    (relative area or width) or ``max_iterations`` passes; within it, a sensor's pass is
+    repeated only when a set it reads has shrunk since its last one. Sets are kept to at most
     ``max_vertices`` vertices by outer simplification. Arcs of sectors are cut into pieces
     of at most ``arc_step_rad``; rigid-body disks have ``rigid_disk_vertices`` vertices.
     """
 
     update_sensors: bool = True
     max_iterations: int = 10
-    shrink_tolerance: float = 0.01
+    shrink_tolerance: float = 0.05
     max_vertices: int = 32
     arc_step_rad: float = math.radians(3.0)
     rigid_disk_vertices: int = 32
@@ -143,23 +144,34 @@ class SetTheoreticLocalizer:
         markers = list(self._markers)
         sensors = list(self._sensors)
         heading = self._heading
-        pairs = 0
+        tol = self.config.shrink_tolerance
+        work = {i: list(dets) for i, dets in detections_by_sensor.items() if dets}
+        # A sensor's pass is repeated only if a set it reads shrank (by more than tol)
+        # since its last pass: otherwise the pass would return the same sets.
+        stale = dict.fromkeys(work, True)
+        pairs_by_sensor: dict[int, int] = {}
         iterations = 0
         try:
-            while iterations < self.config.max_iterations:
+            while iterations < self.config.max_iterations and any(stale.values()):
                 iterations += 1
-                before = _sizes(markers, sensors, heading)
-                pairs = 0
-                for i, dets in detections_by_sensor.items():
-                    if dets:
-                        pairs += self._update_with_sensor(i, list(dets), markers, sensors)
+                for i, dets in work.items():
+                    if not stale[i]:
+                        continue
+                    marker_sizes = [p.area for p in markers]
+                    own_before = _sizes([], [sensors[i]], FULL_CIRCLE)
+                    pairs_by_sensor[i] = self._update_with_sensor(i, dets, markers, sensors)
+                    stale[i] = _max_shrink(own_before, _sizes([], [sensors[i]], FULL_CIRCLE)) > tol
+                    if _max_shrink(marker_sizes, [p.area for p in markers]) > tol:
+                        for k in stale:
+                            stale[k] = stale[k] or k != i
+                marker_sizes = [p.area for p in markers]
                 self._refine_rigid(markers)
                 heading = self._heading_from_markers(markers, heading)
-                after = _sizes(markers, sensors, heading)
-                if _max_shrink(before, after) <= self.config.shrink_tolerance:
-                    break
+                if _max_shrink(marker_sizes, [p.area for p in markers]) > tol:
+                    stale = dict.fromkeys(stale, True)
         except _Emptied as e:
-            return StepStatus(False, e.emptied, e.cause, iterations, pairs)
+            return StepStatus(False, e.emptied, e.cause, iterations, sum(pairs_by_sensor.values()))
+        pairs = sum(pairs_by_sensor.values())
         self._markers = tuple(self._cap(p) for p in markers)
         self._sensors = tuple(replace(s, position=self._cap(s.position)) for s in sensors)
         self._heading = heading
@@ -173,10 +185,10 @@ class SetTheoreticLocalizer:
         """One pass of eq. (17)-(21) for sensor i; returns the surviving candidate count."""
         model = self.models[i]
         position, heading = sensors[i].position, sensors[i].heading
-        corr = self._correspond(i, dets, markers, position, heading)
         # Bearings from L_xy,i to each P_j (eq. 9). The sensor updates below only shrink
         # L_xy,i, so these stay valid (outer) for the whole pass.
-        bearings_to = {j: bearing_range(position, markers[j]) for s in corr.survivors for j in s}
+        bearings_to = [bearing_range(position, p) for p in markers]
+        corr = self._correspond(i, dets, markers, position, heading, bearings_to)
         if self.config.update_sensors:
             heading = self._update_sensor_heading(i, dets, corr, bearings_to, heading)
             position = self._update_sensor_position(i, dets, corr, bearings_to, markers, position, heading)
@@ -207,24 +219,33 @@ class SetTheoreticLocalizer:
         markers: list[ConvexPolygon],
         position: ConvexPolygon,
         heading: Arc,
+        bearings_to: list[Arc],
     ) -> Correspondence:
-        """Candidate matrix of eq. (17)-(18), pruned to the pairs some feasible matching uses."""
+        """Candidates by a relaxation of eq. (17)-(18), pruned to the pairs some feasible
+        matching uses.
+
+        (17) asks whether P_j meets L_xy,i (+) P'_M. Two necessary conditions stand in for it:
+        the measured bearings meet the bearings from L_xy,i to P_j, and the measured range
+        interval meets the distances between their bounding boxes. Passing more candidates
+        than (17) is sound (the unions only grow) and saves a polygon intersection per pair.
+        """
         model = self.models[i]
         if len(markers) == 1 and not model.clutter:
-            # Every detection must be of the one marker: test (17) could only find an empty
-            # set earlier, which the update reports anyway (a superset of candidates is sound).
+            # Every detection must be of the one marker: the test could only find an empty
+            # set earlier, which the update reports anyway.
             return self._checked(i, dets, prune([[True]] * len(dets), 1))
+        distances = [_distance_bounds(position, p) for p in markers]
+        e_r = model.range_bound_m
         candidates = []
         for det in dets:
-            row = []
             direction = _measured_direction(det, heading, model)
-            for p in markers:
-                bearings = _cut(direction, bearing_range(position, p))
-                if bearings is None:
-                    row.append(False)
-                    continue
-                sector = self._sector(det, model, bearings, position, p)
-                row.append(not (p & (position + sector)).is_empty)
+            row = []
+            for j in range(len(markers)):
+                plausible = direction.intersection(bearings_to[j]) is not None
+                if plausible and e_r is not None and det.range_m is not None:
+                    near, far = distances[j]
+                    plausible = det.range_m - e_r <= far and det.range_m + e_r >= near
+                row.append(plausible)
             candidates.append(row)
         corr = prune(candidates, len(markers), model.clutter, model.all_markers_detected)
         return self._checked(i, dets, corr)
@@ -294,14 +315,18 @@ class SetTheoreticLocalizer:
         return position
 
     def _refine_rigid(self, markers: list[ConvexPolygon]) -> None:
-        """Eq. (14): ||p_i - p_j|| = r_ij, so P_i within P_j grown by the disk of radius r_ij."""
+        """Eq. (14), tightened: ||p_a - p_b|| = r_ab exactly, in a direction the two sets
+        allow, so P_a lies in P_b (+) (the arc of radius r_ab over those directions). The
+        paper's disk B2(r_ab) contains that arc, so this is at least as tight and as sound."""
         n = len(markers)
+        step = self.config.arc_step_rad
         for a in range(n):
             for b in range(a + 1, n):
                 r = self.geometry.distance(a, b)
-                disk = ConvexPolygon.disk((0.0, 0.0), r, self.config.rigid_disk_vertices)
                 for s, t in ((a, b), (b, a)):
-                    new = markers[s] & (markers[t] + disk)
+                    directions = bearing_range(markers[t], markers[s])
+                    arc = ConvexPolygon.annular_sector((0.0, 0.0), r, r, directions, step)
+                    new = markers[s] & (markers[t] + arc)
                     if new.is_empty:
                         raise _Emptied(f"marker {s}", f"rigid distance {r:.3f} m to marker {t}")
                     markers[s] = new
@@ -352,6 +377,17 @@ def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc
 
 def _cut(direction: Arc, allowed: Arc) -> Arc | None:
     return direction.intersection(allowed)
+
+
+def _distance_bounds(a: ConvexPolygon, b: ConvexPolygon) -> tuple[float, float]:
+    """Bounds (below, above) on the distances between points of a and b, from their boxes."""
+    ax0, ay0, ax1, ay1 = a.bounds
+    bx0, by0, bx1, by1 = b.bounds
+    gap_x = max(0.0, bx0 - ax1, ax0 - bx1)
+    gap_y = max(0.0, by0 - ay1, ay0 - by1)
+    span_x = max(ax1 - bx0, bx1 - ax0)
+    span_y = max(ay1 - by0, by1 - ay0)
+    return math.hypot(gap_x, gap_y) * (1 - 1e-12), math.hypot(span_x, span_y) * (1 + 1e-12)
 
 
 def _max_distance(a: ConvexPolygon, b: ConvexPolygon) -> float:

@@ -399,6 +399,10 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     tol = _REL_TOL * (origin_set._scale() + target_set._scale())
     ox, oy = origin_set.centroid
     tx, ty = target_set.centroid
+    if len(o_pts) * len(t_pts) > 64:
+        # Many pairs: the n + m vertices of the difference set are cheaper than n * m pairs.
+        t_pts = target_set.minkowski(-origin_set).points
+        o_pts = ((0.0, 0.0),)
     rx, ry = tx - ox, ty - oy  # a direction inside the difference set
     ref = math.atan2(ry, rx)
     lo = hi = 0.0
