@@ -154,17 +154,20 @@ class SetTheoreticLocalizer:
         try:
             while iterations < self.config.max_iterations and any(stale.values()):
                 iterations += 1
+                pass_start_sizes = [p.area for p in markers]
                 for i, dets in work.items():
                     if not stale[i]:
                         continue
                     marker_sizes = [p.area for p in markers]
-                    own_before = _sizes([], [sensors[i]], FULL_CIRCLE)
+                    own_before = _sensor_sizes(sensors[i])
                     pairs_by_sensor[i] = self._update_with_sensor(i, dets, markers, sensors)
-                    stale[i] = _max_shrink(own_before, _sizes([], [sensors[i]], FULL_CIRCLE)) > tol
+                    stale[i] = _max_shrink(own_before, _sensor_sizes(sensors[i])) > tol
                     if _max_shrink(marker_sizes, [p.area for p in markers]) > tol:
                         for k in stale:
                             stale[k] = stale[k] or k != i
                 marker_sizes = [p.area for p in markers]
+                if iterations > 1 and _max_shrink(pass_start_sizes, marker_sizes) <= tol:
+                    continue  # the markers hardly shrank: eq. (14)-(16) would return the same sets
                 self._refine_rigid(markers)
                 heading = self._heading_from_markers(markers, heading)
                 if _max_shrink(marker_sizes, [p.area for p in markers]) > tol:
@@ -395,12 +398,8 @@ def _max_distance(a: ConvexPolygon, b: ConvexPolygon) -> float:
     return far * (1 + 1e-12) + 1e-9
 
 
-def _sizes(markers, sensors, heading) -> list[float]:
-    sizes = [p.area for p in markers]
-    sizes += [s.position.area for s in sensors]
-    sizes += [s.heading.width for s in sensors]
-    sizes.append(heading.width)
-    return sizes
+def _sensor_sizes(sensor: SensorState) -> list[float]:
+    return [sensor.position.area, sensor.heading.width]
 
 
 def _max_shrink(before: list[float], after: list[float]) -> float:
