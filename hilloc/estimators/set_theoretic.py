@@ -204,7 +204,7 @@ class SetTheoreticLocalizer:
                 if j not in corr.survivors[q]:
                     continue
                 # eq. (13)/(21), angles cut to the bearings that L_xy,i and P_j allow.
-                bearings = _cut(_measured_direction(det, heading, model), bearings_to[j])
+                bearings = _measured_direction(det, heading, model).intersection(bearings_to[j])
                 if bearings is None:
                     continue
                 sector = self._sector(det, model, bearings, position, markers[j])
@@ -306,7 +306,7 @@ class SetTheoreticLocalizer:
             toward_sensor = _measured_direction(det, heading, model).shift(math.pi)
             for j in corr.survivors[q]:
                 # Directions from P_j back to L_xy,i are those from L_xy,i to P_j, turned by pi.
-                bearings = _cut(toward_sensor, bearings_to[j].shift(math.pi))
+                bearings = toward_sensor.intersection(bearings_to[j].shift(math.pi))
                 if bearings is None:
                     continue
                 sector = self._sector(det, model, bearings, markers[j], position)
@@ -376,10 +376,6 @@ def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc
     """World directions alpha + L_theta +- e_a consistent with a bearing (eq. 13, 18)."""
     e_a = model.bearing_bound_rad
     return heading.shift(Interval(det.bearing_rad - e_a, det.bearing_rad + e_a))
-
-
-def _cut(direction: Arc, allowed: Arc) -> Arc | None:
-    return direction.intersection(allowed)
 
 
 def _distance_bounds(a: ConvexPolygon, b: ConvexPolygon) -> tuple[float, float]:
