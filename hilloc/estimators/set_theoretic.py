@@ -46,7 +46,7 @@ class LocalizerConfig:
     (relative area or width) or ``max_iterations`` passes; within it, a sensor's pass is
     repeated only when a set it reads has shrunk since its last one. Sets are kept to at most
     ``max_vertices`` vertices by outer simplification. Arcs of sectors are cut into pieces
-    of at most ``arc_step_rad``; rigid-body disks have ``rigid_disk_vertices`` vertices.
+    of at most ``arc_step_rad``; the body disk (eq. 15) has ``body_disk_vertices`` vertices.
     """
 
     update_sensors: bool = True
@@ -54,7 +54,7 @@ class LocalizerConfig:
     shrink_tolerance: float = 0.05
     max_vertices: int = 32
     arc_step_rad: float = math.radians(3.0)
-    rigid_disk_vertices: int = 32
+    body_disk_vertices: int = 32
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
@@ -164,7 +164,8 @@ class SetTheoreticLocalizer:
                     stale[i] = _max_shrink(own_before, _sensor_sizes(sensors[i])) > tol
                     if _max_shrink(marker_sizes, [p.area for p in markers]) > tol:
                         for k in stale:
-                            stale[k] = stale[k] or k != i
+                            if k != i:
+                                stale[k] = True
                 marker_sizes = [p.area for p in markers]
                 if iterations > 1 and _max_shrink(pass_start_sizes, marker_sizes) <= tol:
                     continue  # the markers hardly shrank: eq. (14)-(16) would return the same sets
@@ -264,7 +265,7 @@ class SetTheoreticLocalizer:
         i: int,
         dets: list[Detection],
         corr: Correspondence,
-        bearings_to: dict[int, Arc],
+        bearings_to: list[Arc],
         heading: Arc,
     ) -> Arc:
         """L_theta,i by eq. (8)-(9) with the unions of eq. (19)."""
@@ -292,7 +293,7 @@ class SetTheoreticLocalizer:
         i: int,
         dets: list[Detection],
         corr: Correspondence,
-        bearings_to: dict[int, Arc],
+        bearings_to: list[Arc],
         markers: list[ConvexPolygon],
         position: ConvexPolygon,
         heading: Arc,
@@ -369,7 +370,7 @@ class SetTheoreticLocalizer:
     def _assemble(
         self, markers: tuple[ConvexPolygon, ...], sensors: tuple[SensorState, ...], heading: Arc
     ) -> LocalizerState:
-        return LocalizerState(markers, sensors, heading, self.geometry.body_radius_m, self.config.rigid_disk_vertices)
+        return LocalizerState(markers, sensors, heading, self.geometry.body_radius_m, self.config.body_disk_vertices)
 
 
 def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc:
