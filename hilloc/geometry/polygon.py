@@ -258,12 +258,14 @@ class ConvexPolygon:
         qxmin, qymin, qxmax, qymax = other.bounds
         if pxmin > qxmax + tol or qxmin > pxmax + tol or pymin > qymax + tol or qymin > pymax + tol:
             return ConvexPolygon.empty()
+        # The subject's bounding box: an edge line that leaves the whole box inside cannot cut.
+        bx0, by0, bx1, by1 = pxmin, pymin, pxmax, pymax
         if len(q) > len(p):
-            p, q = q, p  # clip by the polygon with fewer edges: fewer passes
+            # Clip by the polygon with fewer edges: fewer passes.
+            p, q = q, p
+            bx0, by0, bx1, by1 = qxmin, qymin, qxmax, qymax
         out = list(p)
         nq = len(q)
-        # The subject's bounding box: an edge line that leaves the whole box inside cannot cut.
-        bx0, by0, bx1, by1 = (pxmin, pymin, pxmax, pymax) if p is self._pts else (qxmin, qymin, qxmax, qymax)
         for k in range(nq):
             ax, ay = q[k]
             bx, by = q[(k + 1) % nq]
