@@ -1,0 +1,59 @@
+"""Typed, timestamped frames: what device readers hand downstream (SI units, CCW angles).
+
+Times are host ``time.monotonic()`` seconds (``t_*_s``) plus wall-clock seconds for
+the record (``wall_time_s``). Each lidar sample keeps its own time: a revolution takes
+~180 ms, in which the robot moves up to 1.8 cm, so a detection must carry the time of its
+own samples, not the scan's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LidarScan:
+    """One full revolution of one lidar, invalid samples (distance 0) already dropped."""
+
+    lidar_id: str
+    serial: str
+    t_start_s: float
+    t_end_s: float
+    wall_time_s: float
+    angles_rad: np.ndarray  # lidar frame, counter-clockwise, in (-pi, pi]
+    ranges_m: np.ndarray
+    quality: np.ndarray
+    sample_times_s: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.angles_rad.shape[0])
+
+
+@dataclass(frozen=True)
+class RigidBodyPose:
+    """A motion-capture rigid body on the lab's floor plane: x, y in metres, heading CCW."""
+
+    name: str
+    body_id: int
+    x_m: float
+    y_m: float
+    heading_rad: float
+    height_m: float
+    tracking_valid: bool
+    mean_error_m: float
+
+
+@dataclass(frozen=True)
+class MocapFrame:
+    """One motion-capture frame: its number, the server's timestamp, when it arrived."""
+
+    frame_number: int
+    server_time_s: float
+    t_received_s: float
+    wall_time_s: float
+    bodies: tuple[RigidBodyPose, ...]
+
+    def body(self, name: str) -> RigidBodyPose | None:
+        return next((b for b in self.bodies if b.name == name), None)

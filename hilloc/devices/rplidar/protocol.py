@@ -1,0 +1,333 @@
+"""The RPLidar A1 binary serial protocol: requests, response descriptors and payloads.
+
+Each wire structure is a frozen dataclass with ``decode`` (bytes -> value) and
+``encode`` (value -> bytes), so the emulator (encoder) and the reader
+(decoder) mirror each other and are tested as a round trip and against bytes
+captured from real devices. Layouts follow Slamtec's protocol document and
+SDK: all multi-byte fields little-endian, angles in the device's clockwise
+degrees (q6: 1/64 deg; q14 "angle_z": 90/16384 deg), distances in mm (q2: 1/4 mm).
+Units are converted to SI and counter-clockwise only by the reader.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from enum import IntEnum
+
+SYNC_REQUEST = 0xA5
+SYNC_RESPONSE = (0xA5, 0x5A)
+BAUD_RATE = 115200
+
+
+class Command(IntEnum):
+    STOP = 0x25
+    RESET = 0x40
+    SCAN = 0x20
+    EXPRESS_SCAN = 0x82
+    FORCE_SCAN = 0x21
+    GET_INFO = 0x50
+    GET_HEALTH = 0x52
+    GET_SAMPLERATE = 0x59
+    SET_MOTOR_PWM = 0xF0
+
+
+class DataType(IntEnum):
+    """The data type byte of a response descriptor."""
+
+    DEVICE_INFO = 0x04
+    DEVICE_HEALTH = 0x06
+    SAMPLE_RATE = 0x15
+    MEASUREMENT = 0x81
+    MEASUREMENT_CAPSULED = 0x82
+
+
+class SendMode(IntEnum):
+    SINGLE = 0
+    MULTIPLE = 1
+
+
+class HealthStatus(IntEnum):
+    GOOD = 0
+    WARNING = 1
+    ERROR = 2
+
+
+class ProtocolError(ValueError):
+    """Bytes that do not form the structure expected; says which and where."""
+
+
+def encode_request(command: Command, payload: bytes = b"") -> bytes:
+    """A request packet: A5 cmd [size payload checksum]; the checksum XORs every byte before it."""
+    packet = bytes((SYNC_REQUEST, int(command)))
+    if payload or command & 0x80:
+        packet += bytes((len(payload),)) + payload
+        checksum = 0
+        for b in packet:
+            checksum ^= b
+        packet += bytes((checksum,))
+    return packet
+
+
+def express_scan_request() -> bytes:
+    """EXPRESS_SCAN in the legacy (capsuled) working mode, as the A1 firmware answers it."""
+    return encode_request(Command.EXPRESS_SCAN, b"\x00\x00\x00\x00\x00")
+
+
+@dataclass(frozen=True)
+class ResponseDescriptor:
+    """A5 5A, then 30 bits of length and 2 bits of send mode (u32 LE), then the data type."""
+
+    length: int
+    send_mode: SendMode
+    data_type: int
+
+    SIZE = 7
+
+    @classmethod
+    def decode(cls, raw: bytes) -> ResponseDescriptor:
+        if len(raw) != cls.SIZE:
+            raise ProtocolError(f"response descriptor: expected {cls.SIZE} bytes, got {len(raw)}")
+        if (raw[0], raw[1]) != SYNC_RESPONSE:
+            raise ProtocolError(f"response descriptor: expected sync A5 5A, got {raw[:2].hex(' ').upper()}")
+        word = struct.unpack_from("<I", raw, 2)[0]
+        return cls(word & 0x3FFFFFFF, SendMode(word >> 30), raw[6])
+
+    def encode(self) -> bytes:
+        word = (self.length & 0x3FFFFFFF) | (int(self.send_mode) << 30)
+        return bytes(SYNC_RESPONSE) + struct.pack("<I", word) + bytes((self.data_type,))
+
+
+DESCRIPTORS = {
+    Command.GET_INFO: ResponseDescriptor(20, SendMode.SINGLE, DataType.DEVICE_INFO),
+    Command.GET_HEALTH: ResponseDescriptor(3, SendMode.SINGLE, DataType.DEVICE_HEALTH),
+    Command.GET_SAMPLERATE: ResponseDescriptor(4, SendMode.SINGLE, DataType.SAMPLE_RATE),
+    Command.SCAN: ResponseDescriptor(5, SendMode.MULTIPLE, DataType.MEASUREMENT),
+    Command.FORCE_SCAN: ResponseDescriptor(5, SendMode.MULTIPLE, DataType.MEASUREMENT),
+    Command.EXPRESS_SCAN: ResponseDescriptor(84, SendMode.MULTIPLE, DataType.MEASUREMENT_CAPSULED),
+}
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    model: int
+    firmware_minor: int
+    firmware_major: int
+    hardware: int
+    serial_number: bytes  # 16 bytes; lidars are told apart by it
+
+    SIZE = 20
+
+    @classmethod
+    def decode(cls, raw: bytes) -> DeviceInfo:
+        if len(raw) != cls.SIZE:
+            raise ProtocolError(f"device info: expected {cls.SIZE} bytes, got {len(raw)}")
+        return cls(raw[0], raw[1], raw[2], raw[3], bytes(raw[4:20]))
+
+    def encode(self) -> bytes:
+        if len(self.serial_number) != 16:
+            raise ValueError(f"DeviceInfo.serial_number must be 16 bytes, got {len(self.serial_number)}")
+        return bytes((self.model, self.firmware_minor, self.firmware_major, self.hardware)) + self.serial_number
+
+    @property
+    def serial_hex(self) -> str:
+        """The serial as Slamtec's tools print it: 32 upper-case hex digits."""
+        return self.serial_number.hex().upper()
+
+    @property
+    def firmware(self) -> str:
+        return f"{self.firmware_major}.{self.firmware_minor:02d}"
+
+
+@dataclass(frozen=True)
+class DeviceHealth:
+    """Status byte and error code (u16 little-endian, as Slamtec's SDK reads it)."""
+
+    status: HealthStatus
+    error_code: int
+
+    SIZE = 3
+
+    @classmethod
+    def decode(cls, raw: bytes) -> DeviceHealth:
+        if len(raw) != cls.SIZE:
+            raise ProtocolError(f"device health: expected {cls.SIZE} bytes, got {len(raw)}")
+        return cls(HealthStatus(raw[0]), struct.unpack_from("<H", raw, 1)[0])
+
+    def encode(self) -> bytes:
+        return bytes((int(self.status),)) + struct.pack("<H", self.error_code)
+
+
+@dataclass(frozen=True)
+class SampleRate:
+    """Time per sample in microseconds, standard and express scans."""
+
+    standard_us: int
+    express_us: int
+
+    SIZE = 4
+
+    @classmethod
+    def decode(cls, raw: bytes) -> SampleRate:
+        if len(raw) != cls.SIZE:
+            raise ProtocolError(f"sample rate: expected {cls.SIZE} bytes, got {len(raw)}")
+        return cls(*struct.unpack("<HH", raw))
+
+    def encode(self) -> bytes:
+        return struct.pack("<HH", self.standard_us, self.express_us)
+
+
+@dataclass(frozen=True)
+class ScanNode:
+    """One measurement: start-of-revolution flag, quality (0-63), angle q6 (1/64 deg,
+    clockwise), distance q2 (1/4 mm; 0 = invalid)."""
+
+    start: bool
+    quality: int
+    angle_q6: int
+    distance_q2: int
+
+    SIZE = 5
+
+    @property
+    def angle_deg(self) -> float:
+        return self.angle_q6 / 64.0
+
+    @property
+    def distance_mm(self) -> float:
+        return self.distance_q2 / 4.0
+
+    @classmethod
+    def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
+        """The protocol's own consistency checks: S and not-S differ, check bit C is 1."""
+        b0, b1 = raw[offset], raw[offset + 1]
+        return ((b0 & 1) != ((b0 >> 1) & 1)) and (b1 & 1) == 1
+
+    @classmethod
+    def decode(cls, raw: bytes | bytearray, offset: int = 0) -> ScanNode:
+        if len(raw) - offset < cls.SIZE:
+            raise ProtocolError(f"scan node: expected {cls.SIZE} bytes at offset {offset}, got {len(raw) - offset}")
+        if not cls.is_valid_frame(raw, offset):
+            raise ProtocolError(f"scan node at offset {offset}: start/inverse-start or check bit wrong")
+        b0, b1, b2, d0, d1 = raw[offset : offset + 5]
+        return cls(bool(b0 & 1), b0 >> 2, (b1 >> 1) | (b2 << 7), d0 | (d1 << 8))
+
+    def encode(self) -> bytes:
+        b0 = (self.quality << 2) | (0b01 if self.start else 0b10)
+        b1 = ((self.angle_q6 & 0x7F) << 1) | 1
+        b2 = (self.angle_q6 >> 7) & 0xFF
+        return bytes((b0 & 0xFF, b1, b2)) + struct.pack("<H", self.distance_q2)
+
+
+@dataclass(frozen=True)
+class Cabin:
+    """Two measurements of an express capsule: distances q2 (low two bits hold the high bits
+    of the angle offsets) and the low nibbles of the two angle offsets (q3, 1/8 deg)."""
+
+    distance_angle_1: int
+    distance_angle_2: int
+    offset_angles_q3: int
+
+
+@dataclass(frozen=True)
+class ExpressCapsule:
+    """An 84-byte capsule of the legacy express scan: sync nibbles 0xA, 0x5, a 4+4-bit
+    checksum (XOR of bytes 2..83), the start angle q6 with the new-scan flag in bit 15,
+    and 16 cabins of 2 measurements."""
+
+    start_angle_q6: int
+    new_scan: bool
+    cabins: tuple[Cabin, ...]
+
+    SIZE = 84
+
+    @staticmethod
+    def checksum_of(body: bytes | bytearray) -> int:
+        c = 0
+        for b in body:
+            c ^= b
+        return c
+
+    @classmethod
+    def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
+        if len(raw) - offset < cls.SIZE:
+            return False
+        b0, b1 = raw[offset], raw[offset + 1]
+        if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
+            return False
+        expected = (b0 & 0xF) | ((b1 & 0xF) << 4)
+        return cls.checksum_of(raw[offset + 2 : offset + cls.SIZE]) == expected
+
+    @classmethod
+    def decode(cls, raw: bytes | bytearray, offset: int = 0) -> ExpressCapsule:
+        if len(raw) - offset < cls.SIZE:
+            raise ProtocolError(
+                f"express capsule: expected {cls.SIZE} bytes at offset {offset}, got {len(raw) - offset}"
+            )
+        b0, b1 = raw[offset], raw[offset + 1]
+        if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
+            raise ProtocolError(
+                f"express capsule at offset {offset}: sync nibbles {b0 >> 4:X}, {b1 >> 4:X}, expected A, 5"
+            )
+        if not cls.is_valid_frame(raw, offset):
+            raise ProtocolError(f"express capsule at offset {offset}: checksum mismatch")
+        word = struct.unpack_from("<H", raw, offset + 2)[0]
+        cabins = tuple(Cabin(*struct.unpack_from("<HHB", raw, offset + 4 + 5 * k)) for k in range(16))
+        return cls(word & 0x7FFF, bool(word & 0x8000), cabins)
+
+    def encode(self) -> bytes:
+        body = struct.pack("<H", (self.start_angle_q6 & 0x7FFF) | (0x8000 if self.new_scan else 0))
+        for c in self.cabins:
+            body += struct.pack("<HHB", c.distance_angle_1, c.distance_angle_2, c.offset_angles_q3)
+        checksum = self.checksum_of(body)
+        return bytes((0xA0 | (checksum & 0xF), 0x50 | (checksum >> 4))) + body
+
+
+@dataclass(frozen=True)
+class ExpressNode:
+    """A measurement decoded from two consecutive capsules, in the SDK's units: angle_z_q14
+    (90/16384 deg, clockwise), distance q2 (1/4 mm)."""
+
+    start: bool
+    quality: int
+    angle_z_q14: int
+    distance_q2: int
+
+    @property
+    def angle_deg(self) -> float:
+        return self.angle_z_q14 * 90.0 / 16384.0
+
+    @property
+    def distance_mm(self) -> float:
+        return self.distance_q2 / 4.0
+
+
+def capsule_nodes(previous: ExpressCapsule, current: ExpressCapsule) -> list[ExpressNode]:
+    """The 32 measurements of ``previous``: their angles interpolate from its start angle to
+    ``current``'s, each corrected by its cabin's angle offset (Slamtec SDK, legacy capsules)."""
+    prev_q8 = previous.start_angle_q6 << 2
+    cur_q8 = current.start_angle_q6 << 2
+    diff_q8 = cur_q8 - prev_q8
+    if prev_q8 > cur_q8:
+        diff_q8 += 360 << 8
+    step_q16 = diff_q8 << 3  # (diff / 32 measurements) in q16
+    raw_q16 = prev_q8 << 8
+    full_q16 = 360 << 16
+    nodes = []
+    for cabin in previous.cabins:
+        pairs = (
+            (cabin.distance_angle_1, (cabin.offset_angles_q3 & 0xF) | ((cabin.distance_angle_1 & 0x3) << 4)),
+            (cabin.distance_angle_2, (cabin.offset_angles_q3 >> 4) | ((cabin.distance_angle_2 & 0x3) << 4)),
+        )
+        for distance_field, offset_q3 in pairs:
+            start = (raw_q16 + step_q16) % full_q16 < step_q16
+            angle_q6 = (raw_q16 - (offset_q3 << 13)) >> 10
+            raw_q16 += step_q16
+            if angle_q6 < 0:
+                angle_q6 += 360 << 6
+            if angle_q6 >= 360 << 6:
+                angle_q6 -= 360 << 6
+            distance_q2 = distance_field & 0xFFFC
+            quality = 0x2F if distance_q2 else 0
+            nodes.append(ExpressNode(start, quality, (angle_q6 << 8) // 90, distance_q2))
+    return nodes

@@ -1,0 +1,359 @@
+"""A threaded RPLidar A1 reader over pyserial that survives what real lidars do.
+
+Why not pyrplidar (0.1.2): it validates nothing in standard scans (no
+start/inverse-start or check-bit test, so one lost byte shifts every later
+sample), skips the express capsules' sync nibbles and checksum, never sends
+STOP or flushes before a scan, swallows ``SerialException`` on open, reads the
+health error code big-endian and prints to stdout; ``set_motor_pwm`` always
+clears DTR and so cannot stop an A1. The protocol layer here
+(``hilloc.devices.rplidar.protocol``) is checked against bytes captured from a
+real device, and this reader adds: resynchronisation on garbage, a timeout on
+a stalled device, reconnection after an unplug, and counters of every byte and
+scan dropped.
+
+The port is a device path or any pyserial URL (``socket://host:port``,
+``rfc2217://``), which is how the emulators stand in for lidars. The motor of
+an A1 runs while the adapter's DTR line is cleared: the reader clears it on
+start and sets it on stop; on a pty or a socket the ioctl is unavailable,
+which is counted, not fatal.
+
+Units: the device reports clockwise degrees and millimetres; the reader emits
+counter-clockwise radians in (-pi, pi] and metres (``hilloc.devices.frames``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import serial
+
+from hilloc.devices.frames import LidarScan
+from hilloc.devices.rplidar import protocol as p
+
+BYTES_PER_SECOND = p.BAUD_RATE / 10
+#: Consecutive valid frames needed to accept the first of them (costs ~1 ms of latency).
+_CONFIRM_FRAMES = 3
+
+
+def _frame_ok(buffer: bytearray, offset: int, express: bool) -> bool:
+    """The protocol's own checks on one frame, plus an angle below 360 deg for a node."""
+    if express:
+        return p.ExpressCapsule.is_valid_frame(buffer, offset)
+    return (
+        p.ScanNode.is_valid_frame(buffer, offset) and ((buffer[offset + 1] >> 1) | (buffer[offset + 2] << 7)) < 360 * 64
+    )
+
+
+class DeviceError(RuntimeError):
+    """The device answered, but not as a healthy A1 should (names the port and the reason)."""
+
+
+@dataclass(frozen=True)
+class ReaderHealth:
+    """Counters a caller can read at any time (a snapshot)."""
+
+    connected: bool = False
+    device_serial: str | None = None
+    firmware: str | None = None
+    bytes_received: int = 0
+    bytes_dropped: int = 0
+    resyncs: int = 0
+    nodes: int = 0
+    invalid_nodes: int = 0
+    scans: int = 0
+    scans_dropped: int = 0
+    connects: int = 0
+    disconnects: int = 0
+    timeouts: int = 0
+    dtr_unavailable: int = 0
+    last_error: str | None = None
+
+
+@dataclass
+class _Revolution:
+    angles_deg: list[float] = field(default_factory=list)
+    distances_mm: list[float] = field(default_factory=list)
+    quality: list[int] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+
+
+class RPLidarReader:
+    """Reads full revolutions from one lidar into a bounded queue of ``LidarScan`` frames.
+
+    ``expected_serial`` (32 hex digits from GET_INFO) makes a lidar on the wrong port an
+    error rather than a silently swapped pose. The newest scans win when the queue is
+    full; the older ones dropped are counted.
+    """
+
+    def __init__(
+        self,
+        lidar_id: str,
+        port: str,
+        *,
+        expected_serial: str | None = None,
+        scan_mode: str = "standard",
+        queue_size: int = 8,
+        timeout_s: float = 1.0,
+        reconnect_delay_s: float = 0.2,
+        clock=time.monotonic,
+    ) -> None:
+        if not port:
+            raise ValueError(f"lidar {lidar_id!r}: port is empty; give a device path or a pyserial URL")
+        if scan_mode not in ("standard", "express"):
+            raise ValueError(f"lidar {lidar_id!r}: scan_mode must be 'standard' or 'express', got {scan_mode!r}")
+        self.lidar_id = lidar_id
+        self.port = port
+        self.expected_serial = expected_serial.upper() if expected_serial else None
+        self.scan_mode = scan_mode
+        self.timeout_s = timeout_s
+        self.reconnect_delay_s = reconnect_delay_s
+        self.clock = clock
+        self.frames: queue.Queue[LidarScan] = queue.Queue(maxsize=queue_size)
+        self._stop = threading.Event()
+        self._health = ReaderHealth()
+        self._health_lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    # ----- life cycle -----------------------------------------------------------------------
+    def start(self) -> RPLidarReader:
+        self._thread = threading.Thread(target=self._run, name=f"rplidar-{self.lidar_id}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop the thread: sends STOP, stops the motor, closes the port."""
+        self._stop.set()
+        if self._thread:
+            self._thread.join(timeout=timeout_s)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def health(self) -> ReaderHealth:
+        with self._health_lock:
+            return self._health
+
+    def _count(self, **changes) -> None:
+        with self._health_lock:
+            h = self._health
+            updates = {
+                k: (getattr(h, k) + v if isinstance(v, int) and not isinstance(v, bool) else v)
+                for k, v in changes.items()
+            }
+            self._health = replace(h, **updates)
+
+    # ----- the thread -----------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            port = None
+            try:
+                port = self._open()
+                self._session(port)
+            except Exception as e:  # noqa: BLE001 - a reader survives whatever its device does
+                self._count(last_error=f"{type(e).__name__}: {e}")
+            finally:
+                if port is not None:
+                    self._close(port)
+            self._stop.wait(self.reconnect_delay_s)
+
+    def _open(self) -> serial.SerialBase:
+        try:
+            port = serial.serial_for_url(self.port, baudrate=p.BAUD_RATE, timeout=0.05, do_not_open=True)
+            port.open()
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise DeviceError(f"lidar {self.lidar_id!r}: cannot open port {self.port!r}: {e}") from e
+        self._set_motor(port, running=True)
+        self._count(connected=True, connects=1)
+        return port
+
+    def _close(self, port: serial.SerialBase) -> None:
+        try:
+            port.write(p.encode_request(p.Command.STOP))
+            port.flush()
+        except Exception:  # noqa: BLE001 - the device may already be gone
+            pass
+        self._set_motor(port, running=False)
+        try:
+            port.close()
+        except Exception:  # noqa: BLE001
+            pass
+        self._count(connected=False, disconnects=1)
+
+    def _set_motor(self, port: serial.SerialBase, running: bool) -> None:
+        """A1: DTR cleared spins the motor (SET_MOTOR_PWM is ignored by the A1)."""
+        try:
+            port.dtr = not running
+        except (serial.SerialException, OSError, ValueError):
+            self._count(dtr_unavailable=1)
+
+    def _session(self, port: serial.SerialBase) -> None:
+        port.write(p.encode_request(p.Command.STOP))
+        time.sleep(0.02)  # >= 1 ms after STOP; an A1 after RESET prints a banner for ~20 ms
+        self._drain(port)
+        info = p.DeviceInfo.decode(self._request(port, p.Command.GET_INFO))
+        if self.expected_serial and info.serial_hex != self.expected_serial:
+            raise DeviceError(
+                f"lidar {self.lidar_id!r}: port {self.port!r} has serial {info.serial_hex}, "
+                f"expected {self.expected_serial}"
+            )
+        self._count(device_serial=info.serial_hex, firmware=info.firmware)
+        health = p.DeviceHealth.decode(self._request(port, p.Command.GET_HEALTH))
+        if health.status == p.HealthStatus.ERROR:
+            port.write(p.encode_request(p.Command.RESET))
+            time.sleep(0.05)
+            raise DeviceError(f"lidar {self.lidar_id!r}: health error code {health.error_code:#06x}; RESET sent")
+        if self.scan_mode == "express":
+            port.write(p.express_scan_request())
+            self._expect_descriptor(port, p.Command.EXPRESS_SCAN)
+            self._stream(port, info.serial_hex, express=True)
+        else:
+            port.write(p.encode_request(p.Command.SCAN))
+            self._expect_descriptor(port, p.Command.SCAN)
+            self._stream(port, info.serial_hex, express=False)
+
+    def _drain(self, port: serial.SerialBase) -> None:
+        """Drop whatever the device still sends (old scan data, the RESET banner)."""
+        port.reset_input_buffer()
+        deadline = self.clock() + 0.05
+        while self.clock() < deadline:
+            junk = port.read(port.in_waiting or 1)
+            if junk:
+                self._count(bytes_received=len(junk), bytes_dropped=len(junk))
+
+    def _read_exactly(self, port: serial.SerialBase, size: int, what: str) -> bytes:
+        data = bytearray()
+        deadline = self.clock() + self.timeout_s
+        while len(data) < size:
+            if self._stop.is_set():
+                raise DeviceError(f"lidar {self.lidar_id!r}: stopped while reading {what}")
+            chunk = port.read(size - len(data))
+            if chunk:
+                data += chunk
+            elif self.clock() > deadline:
+                self._count(timeouts=1)
+                raise TimeoutError(
+                    f"lidar {self.lidar_id!r}: {what}: got {len(data)} of {size} bytes in {self.timeout_s} s"
+                )
+        self._count(bytes_received=size)
+        return bytes(data)
+
+    def _expect_descriptor(self, port: serial.SerialBase, command: p.Command) -> p.ResponseDescriptor:
+        raw = self._read_exactly(port, p.ResponseDescriptor.SIZE, f"descriptor of {command.name}")
+        got = p.ResponseDescriptor.decode(raw)
+        if got != p.DESCRIPTORS[command]:
+            raise DeviceError(
+                f"lidar {self.lidar_id!r}: {command.name} answered {got}, expected {p.DESCRIPTORS[command]}"
+            )
+        return got
+
+    def _request(self, port: serial.SerialBase, command: p.Command) -> bytes:
+        port.write(p.encode_request(command))
+        descriptor = self._expect_descriptor(port, command)
+        return self._read_exactly(port, descriptor.length, f"{command.name} payload")
+
+    def _stream(self, port: serial.SerialBase, serial_hex: str, express: bool) -> None:
+        buffer = bytearray()
+        revolution: _Revolution | None = None  # None until the first start flag
+        previous_capsule: tuple[p.ExpressCapsule, float] | None = None
+        last_data = self.clock()
+        in_resync = True  # not counted as a resync: the stream has not been aligned yet
+        while not self._stop.is_set():
+            chunk = port.read(port.in_waiting or 1)
+            now = self.clock()
+            if not chunk:
+                if now - last_data > self.timeout_s:
+                    self._count(timeouts=1)
+                    raise TimeoutError(f"lidar {self.lidar_id!r}: no scan data for {self.timeout_s} s")
+                continue
+            last_data = now
+            buffer += chunk
+            self._count(bytes_received=len(chunk))
+            size = p.ExpressCapsule.SIZE if express else p.ScanNode.SIZE
+            offset = 0
+            nodes: list[tuple[bool, int, float, float, float]] = []  # start, quality, deg, mm, time
+            dropped = 0
+            while len(buffer) - offset >= size:
+                # A standard node's check bits pass by chance one time in eight, and a node cut
+                # short passes with the next node's bytes as its distance: accept a position
+                # only if the frames behind it line up too.
+                if len(buffer) - offset < size * _CONFIRM_FRAMES:
+                    break
+                valid = all(_frame_ok(buffer, offset + k * size, express) for k in range(_CONFIRM_FRAMES))
+                if not valid:
+                    offset += 1
+                    dropped += 1
+                    if not in_resync:
+                        in_resync = True
+                        self._count(resyncs=1)
+                    continue
+                in_resync = False
+                t_end = now - (len(buffer) - offset - size) / BYTES_PER_SECOND
+                if express:
+                    capsule = p.ExpressCapsule.decode(buffer, offset)
+                    if capsule.new_scan:
+                        previous_capsule = None
+                    if previous_capsule is not None:
+                        prev, t_prev = previous_capsule
+                        decoded = p.capsule_nodes(prev, capsule)
+                        for k, n in enumerate(decoded):
+                            t = t_prev + (t_end - t_prev) * k / len(decoded)
+                            nodes.append((n.start, n.quality, n.angle_deg, n.distance_mm, t))
+                    previous_capsule = (capsule, t_end)
+                else:
+                    n = p.ScanNode.decode(buffer, offset)
+                    nodes.append((n.start, n.quality, n.angle_deg, n.distance_mm, t_end))
+                offset += size
+            del buffer[:offset]
+            if dropped:
+                self._count(bytes_dropped=dropped)
+            revolution = self._assemble(nodes, revolution, serial_hex)
+
+    def _assemble(self, nodes, revolution: _Revolution | None, serial_hex: str) -> _Revolution | None:
+        invalid = 0
+        for start, quality, angle_deg, distance_mm, t in nodes:
+            if start:
+                if revolution is not None and revolution.times:
+                    self._emit(revolution, serial_hex)
+                revolution = _Revolution()
+            if revolution is None:
+                continue  # the partial revolution before the first start flag
+            if distance_mm == 0:
+                invalid += 1
+                continue
+            revolution.angles_deg.append(angle_deg)
+            revolution.distances_mm.append(distance_mm)
+            revolution.quality.append(quality)
+            revolution.times.append(t)
+        self._count(nodes=len(nodes), invalid_nodes=invalid)
+        return revolution
+
+    def _emit(self, revolution: _Revolution, serial_hex: str) -> None:
+        angles = np.radians(-np.asarray(revolution.angles_deg))
+        angles = np.where(angles <= -math.pi, angles + 2 * math.pi, angles)
+        times = np.asarray(revolution.times)
+        scan = LidarScan(
+            lidar_id=self.lidar_id,
+            serial=serial_hex,
+            t_start_s=float(times[0]),
+            t_end_s=float(times[-1]),
+            wall_time_s=time.time() - (self.clock() - float(times[-1])),
+            angles_rad=angles,
+            ranges_m=np.asarray(revolution.distances_mm) / 1000.0,
+            quality=np.asarray(revolution.quality, dtype=np.uint8),
+            sample_times_s=times,
+        )
+        try:
+            self.frames.put_nowait(scan)
+        except queue.Full:
+            with contextlib.suppress(queue.Empty):
+                self.frames.get_nowait()
+            self.frames.put_nowait(scan)
+            self._count(scans_dropped=1)
+        self._count(scans=1)

@@ -1,0 +1,111 @@
+"""The emulated lab: a room, the robot with its marker bar, clutter, all as functions of time.
+
+One ``Scene`` feeds both device emulators (the lidars cast rays into it, the
+motion-capture server reports its rigid bodies), so their data agree the way
+real devices watching the same robot would. Time is in seconds on the
+emulators' clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from hilloc.simulation import lab
+from hilloc.simulation.world import Pose2D
+
+Trajectory = Callable[[float], Pose2D]
+
+
+def lissajous(
+    centre: tuple[float, float], half_size: tuple[float, float], max_speed_mps: float, period_s: float = 60.0
+) -> Trajectory:
+    """A smooth closed path whose speed never exceeds ``max_speed_mps`` (the robot's heading
+    turns slowly with time; an omnidirectional robot need not face where it goes)."""
+    ax, ay = half_size
+    w1 = 2 * math.pi / period_s
+    w2 = 2 * w1
+    peak = math.hypot(ax * w1, ay * w2)
+    scale = min(1.0, max_speed_mps / peak) if peak > 0 else 1.0
+    w1, w2 = w1 * scale, w2 * scale
+
+    def pose(t: float) -> Pose2D:
+        return Pose2D(
+            centre[0] + ax * math.sin(w1 * t), centre[1] + ay * math.sin(w2 * t + 0.7), 0.2 * math.sin(w1 * t)
+        )
+
+    return pose
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A vertical cylinder (marker bar, chair leg, person's leg) whose axis follows ``path``."""
+
+    radius_m: float
+    path: Trajectory
+
+
+@dataclass
+class Scene:
+    """Walls (a polygon, CCW), the robot (trajectory, marker bar radius) and clutter."""
+
+    room: Sequence[tuple[float, float]] = ((-2.5, -3.0), (3.0, -3.0), (3.0, 2.0), (-2.5, 2.0))
+    robot: Trajectory = field(default_factory=lambda: lissajous((0.15, -0.65), (0.35, 0.25), lab.MAX_SPEED_MPS))
+    bar_radius_m: float = 0.02
+    robot_radius_m: float = lab.ROBOT_RADIUS_M
+    clutter: tuple[Cylinder, ...] = ()
+
+    def bar_centre(self, t: float) -> tuple[float, float]:
+        p = self.robot(t)
+        return (p.x, p.y)
+
+    def cylinders(self, t: float) -> list[tuple[float, float, float]]:
+        """(x, y, radius) of every cylinder at time t, the marker bar first."""
+        out = [(*self.bar_centre(t), self.bar_radius_m)]
+        for c in self.clutter:
+            p = c.path(t)
+            out.append((p.x, p.y, c.radius_m))
+        return out
+
+    def ray_cast(self, origin: tuple[float, float], direction_rad: float, t: float, max_range_m: float = 12.0) -> float:
+        """Distance along the ray to the first surface, or inf beyond ``max_range_m``."""
+        ox, oy = origin
+        dx, dy = math.cos(direction_rad), math.sin(direction_rad)
+        best = math.inf
+        n = len(self.room)
+        for k in range(n):
+            ax, ay = self.room[k]
+            bx, by = self.room[(k + 1) % n]
+            ex, ey = bx - ax, by - ay
+            denom = dx * ey - dy * ex
+            if abs(denom) < 1e-12:
+                continue
+            s = ((ax - ox) * ey - (ay - oy) * ex) / denom
+            u = ((ax - ox) * dy - (ay - oy) * dx) / denom
+            if s > 0 and 0 <= u <= 1:
+                best = min(best, s)
+        for cx, cy, r in self.cylinders(t):
+            fx, fy = ox - cx, oy - cy
+            b = fx * dx + fy * dy
+            c = fx * fx + fy * fy - r * r
+            disc = b * b - c
+            if disc >= 0:
+                s = -b - math.sqrt(disc)
+                if s > 0:
+                    best = min(best, s)
+        return best if best <= max_range_m else math.inf
+
+
+def walking_person(start: tuple[float, float], end: tuple[float, float], period_s: float = 20.0) -> Cylinder:
+    """A leg-sized cylinder pacing back and forth between two points."""
+
+    def path(t: float) -> Pose2D:
+        phase = 0.5 - 0.5 * math.cos(2 * math.pi * t / period_s)
+        return Pose2D(start[0] + phase * (end[0] - start[0]), start[1] + phase * (end[1] - start[1]), 0.0)
+
+    return Cylinder(0.06, path)
+
+
+def chair_leg(at: tuple[float, float]) -> Cylinder:
+    return Cylinder(0.015, lambda t: Pose2D(at[0], at[1], 0.0))
