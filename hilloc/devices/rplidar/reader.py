@@ -174,16 +174,13 @@ class RPLidarReader:
         return port
 
     def _close(self, port: serial.SerialBase) -> None:
-        try:
+        # The device may already be gone: each step is best effort.
+        with contextlib.suppress(Exception):
             port.write(p.encode_request(p.Command.STOP))
             port.flush()
-        except Exception:  # noqa: BLE001 - the device may already be gone
-            pass
         self._set_motor(port, running=False)
-        try:
+        with contextlib.suppress(Exception):
             port.close()
-        except Exception:  # noqa: BLE001
-            pass
         self._count(connected=False, disconnects=1)
 
     def _set_motor(self, port: serial.SerialBase, running: bool) -> None:
