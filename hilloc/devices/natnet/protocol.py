@@ -126,11 +126,8 @@ def split_packet(datagram: bytes) -> tuple[MessageId | int, bytes]:
     message, size = struct.unpack_from("<HH", datagram)
     if len(datagram) - 4 != size:
         raise ProtocolError(f"datagram header says {size} payload bytes, {len(datagram) - 4} arrived")
-    try:
-        message = MessageId(message)
-    except ValueError:
-        pass
-    return message, datagram[4:]
+    known = message in MessageId._value2member_map_
+    return (MessageId(message) if known else message), datagram[4:]
 
 
 # ----- connection -------------------------------------------------------------------------
