@@ -1,0 +1,255 @@
+"""A threaded OptiTrack (NatNet 3.0-4.1) reader: rigid-body poses on the lab's floor plane.
+
+Why not natnetclient (0.8.3): it reads the NatNet 2.x frame layout only (per-body
+marker arrays, no 3.0 timestamps, no 4.1 per-dataset byte sizes), is multicast-only,
+and binds its data socket in a way that may receive no multicast on Linux. The
+maintained ``natnet`` package (python-natnet-client) covers 2.x-4.1 but leaves gaps
+in the 4.x frame suffix. The codec here (``hilloc.devices.natnet.protocol``) is
+checked byte for byte against datagrams captured from Motive 2.1 and round-trips
+every version it claims.
+
+Unicast: the reader sends CONNECT from one UDP socket, learns the server's NatNet
+version from SERVER_INFO, asks for the model definitions (rigid body names ->
+ids), and receives frames on that same socket, sending KEEP_ALIVE every second.
+If the server falls silent for ``timeout_s`` it connects again. Multicast:
+``multicast_group`` joins the group on the data port for frames (commands still
+go unicast).
+
+Axes: Motive streams Y up by default, the floor being its X-Z plane; the lab's
+plane is x = X, y = -Z, and the heading is the yaw about +Y. With ``up_axis="z"``
+the plane is X-Y and the yaw is about +Z.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import queue
+import socket
+import struct
+import threading
+import time
+from dataclasses import dataclass, replace
+
+from hilloc.devices.frames import MocapFrame, RigidBodyPose
+from hilloc.devices.natnet import protocol as n
+
+
+class NatNetError(RuntimeError):
+    """The server is unreachable or does not serve what the configuration asks for."""
+
+
+@dataclass(frozen=True)
+class NatNetHealth:
+    connected: bool = False
+    server_version: str | None = None
+    packets: int = 0
+    frames: int = 0
+    frames_dropped: int = 0  # queue full
+    frames_missing: int = 0  # gaps in frame numbers (lost datagrams)
+    malformed: int = 0
+    connects: int = 0
+    timeouts: int = 0
+    last_error: str | None = None
+
+
+def floor_pose(position, orientation, up_axis: str) -> tuple[float, float, float, float]:
+    """(x, y, heading, height) on the lab's floor plane from a Motive pose."""
+    qx, qy, qz, qw = orientation
+    # The body's x axis rotated into the world: first column of the rotation matrix.
+    vx = 1 - 2 * (qy * qy + qz * qz)
+    vy = 2 * (qx * qy + qz * qw)
+    vz = 2 * (qx * qz - qy * qw)
+    if up_axis == "y":
+        return position[0], -position[2], math.atan2(-vz, vx), position[1]
+    if up_axis == "z":
+        return position[0], position[1], math.atan2(vy, vx), position[2]
+    raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
+
+
+class NatNetReader:
+    """Reads motion-capture frames into a bounded queue of ``MocapFrame`` (newest kept)."""
+
+    def __init__(
+        self,
+        server: tuple[str, int],
+        rigid_bodies: tuple[str, ...],
+        *,
+        up_axis: str = "y",
+        local_address: str = "0.0.0.0",
+        multicast_group: str | None = None,
+        data_port: int = 1511,
+        queue_size: int = 256,
+        timeout_s: float = 1.0,
+        clock=time.monotonic,
+    ) -> None:
+        if up_axis not in ("y", "z"):
+            raise ValueError(f"natnet.up_axis must be 'y' or 'z', got {up_axis!r}")
+        if not rigid_bodies:
+            raise ValueError("natnet.rigid_bodies is empty: name at least the robot's rigid body")
+        self.server = server
+        self.rigid_bodies = tuple(rigid_bodies)
+        self.up_axis = up_axis
+        self.local_address = local_address
+        self.multicast_group = multicast_group
+        self.data_port = data_port
+        self.timeout_s = timeout_s
+        self.clock = clock
+        self.frames: queue.Queue[MocapFrame] = queue.Queue(maxsize=queue_size)
+        self._stop = threading.Event()
+        self._health = NatNetHealth()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._names: dict[int, str] = {}
+
+    def start(self) -> NatNetReader:
+        self._thread = threading.Thread(target=self._run, name="natnet", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread:
+            self._thread.join(timeout=timeout_s)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def health(self) -> NatNetHealth:
+        with self._lock:
+            return self._health
+
+    def _count(self, **changes) -> None:
+        with self._lock:
+            h = self._health
+            updates = {
+                k: (getattr(h, k) + v if isinstance(v, int) and not isinstance(v, bool) else v)
+                for k, v in changes.items()
+            }
+            self._health = replace(h, **updates)
+
+    # ----- the thread -----------------------------------------------------------------------
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            sockets: list[socket.socket] = []
+            try:
+                sockets = self._open()
+                self._session(*sockets)
+            except Exception as e:  # noqa: BLE001 - a reader survives whatever its server does
+                self._count(last_error=f"{type(e).__name__}: {e}", connected=False)
+            finally:
+                for s in sockets:
+                    s.close()
+                self._count(connected=False)
+            self._stop.wait(0.2)
+
+    def _open(self) -> list[socket.socket]:
+        command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        command.bind((self.local_address, 0))
+        command.settimeout(0.05)
+        sockets = [command]
+        if self.multicast_group:
+            data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            data.bind(("", self.data_port))
+            interface = socket.inet_aton(self.local_address if self.local_address != "0.0.0.0" else "0.0.0.0")
+            membership = struct.pack("4s4s", socket.inet_aton(self.multicast_group), interface)
+            data.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+            data.settimeout(0.05)
+            sockets.append(data)
+        return sockets
+
+    def _request(self, sock: socket.socket, message: n.MessageId, payload: bytes, expect: n.MessageId) -> bytes:
+        sock.sendto(n.packet(message, payload), self.server)
+        deadline = self.clock() + self.timeout_s
+        while self.clock() < deadline and not self._stop.is_set():
+            try:
+                datagram, _ = sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            except OSError as e:  # e.g. ICMP port unreachable on a closed port
+                raise NatNetError(f"NatNet server {self.server[0]}:{self.server[1]}: {e}") from e
+            try:
+                got, body = n.split_packet(datagram)
+            except n.ProtocolError:
+                self._count(malformed=1)
+                continue
+            if got == expect:
+                return body
+        self._count(timeouts=1)
+        raise NatNetError(
+            f"NatNet server {self.server[0]}:{self.server[1]} did not answer {message.name} within {self.timeout_s} s"
+        )
+
+    def _session(self, command: socket.socket, data: socket.socket | None = None) -> None:
+        hello = n.Sender.make("hilloc", (0, 1, 0, 0), (4, 1, 0, 0))
+        info = n.ServerInfo.decode(self._request(command, n.MessageId.CONNECT, hello.encode(), n.MessageId.SERVER_INFO))
+        version = info.sender.version
+        if version not in n.SUPPORTED:
+            raise NatNetError(
+                f"NatNet server {self.server[0]}:{self.server[1]} streams NatNet {version[0]}.{version[1]}; "
+                f"hilloc reads {', '.join(f'{a}.{b}' for a, b in n.SUPPORTED)}"
+            )
+        models = n.ModelDefinitions.decode(
+            self._request(command, n.MessageId.REQUEST_MODEL_DEF, b"", n.MessageId.MODEL_DEF), version
+        )
+        described = models.rigid_bodies()
+        missing = [name for name in self.rigid_bodies if name not in described]
+        if missing:
+            raise NatNetError(
+                f"natnet.rigid_bodies: {', '.join(map(repr, missing))} not streamed by Motive; "
+                f"it has {', '.join(map(repr, sorted(described))) or 'no rigid bodies'}"
+            )
+        self._names = {described[name].body_id: name for name in self.rigid_bodies}
+        self._count(connected=True, connects=1, server_version=f"{version[0]}.{version[1]}")
+        last_frame = None
+        last_data = last_keep_alive = self.clock()
+        source = data or command
+        while not self._stop.is_set():
+            now = self.clock()
+            if now - last_keep_alive >= 1.0:
+                command.sendto(n.packet(n.MessageId.KEEP_ALIVE, b""), self.server)
+                last_keep_alive = now
+            if now - last_data > self.timeout_s:
+                self._count(timeouts=1)
+                raise NatNetError(f"NatNet server {self.server[0]}:{self.server[1]}: no frames for {self.timeout_s} s")
+            try:
+                datagram, _ = source.recvfrom(65536)
+            except TimeoutError:
+                continue
+            received = self.clock()
+            self._count(packets=1)
+            try:
+                message, payload = n.split_packet(datagram)
+                if message != n.MessageId.FRAME_OF_DATA:
+                    continue
+                frame = n.FrameOfData.decode(payload, version)
+            except n.ProtocolError as e:
+                self._count(malformed=1, last_error=f"malformed frame: {e}")
+                continue
+            last_data = received
+            if last_frame is not None and frame.frame_number > last_frame + 1:
+                self._count(frames_missing=frame.frame_number - last_frame - 1)
+            last_frame = frame.frame_number
+            self._emit(frame, received)
+
+    def _emit(self, frame: n.FrameOfData, received: float) -> None:
+        bodies = []
+        for body in frame.rigid_bodies:
+            name = self._names.get(body.body_id)
+            if name is None:
+                continue
+            x, y, heading, height = floor_pose(body.position, body.orientation, self.up_axis)
+            bodies.append(
+                RigidBodyPose(name, body.body_id, x, y, heading, height, body.tracking_valid, body.mean_error)
+            )
+        out = MocapFrame(frame.frame_number, frame.timestamp_s, received, time.time(), tuple(bodies))
+        try:
+            self.frames.put_nowait(out)
+        except queue.Full:
+            with contextlib.suppress(queue.Empty):
+                self.frames.get_nowait()
+            self.frames.put_nowait(out)
+            self._count(frames_dropped=1)
+        self._count(frames=1)
