@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hilloc.devices.rplidar import protocol as p
+from hilloc.simulation.scans import beam_direction
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
 
@@ -251,7 +252,7 @@ class RPLidarEmulator:
     def _sample(self, t: float) -> tuple[float, float]:
         """The beam's true direction (lidar frame, CCW rad) at time t and the true range
         (inf: no return)."""
-        direction = -2 * math.pi * ((t * self.rotation_hz) % 1.0)  # the head turns clockwise
+        direction = beam_direction(t, self.rotation_hz)
         world = self.pose.heading + direction
         return direction, self.scene.ray_cast((self.pose.x, self.pose.y), world, t)
 

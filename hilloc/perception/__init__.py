@@ -1,0 +1,1 @@
+"""Perception: lidar scans to marker detections (pure)."""

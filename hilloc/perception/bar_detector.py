@@ -1,0 +1,181 @@
+"""From one lidar scan to detections of the robot's marker bar (pure functions, no I/O).
+
+At ~1 deg between samples a bar a few centimetres thick at 1-2 m returns one
+or two samples a revolution, often one, so everything here works from single
+samples:
+
+1. ``BackgroundModel``: the static scene as the median range in each bearing
+   bin over learning scans (walls dominate it even if a person crosses; learn
+   while the robot is away or moving, or load a stored map with
+   ``from_ranges``).
+2. Foreground: samples nearer than every background bin within the bearing
+   noise bound, by a margin.
+3. Clusters of neighbouring foreground samples, kept if no wider than a bar
+   can look under the noise bounds.
+4. Each cluster becomes a detection of the bar's *axis*: the surface samples
+   are pushed back by the bar radius; its time is the mean of its own
+   samples' times (never the scan's start or end).
+
+Every candidate is reported: the estimator's latent correspondence sorts
+out which (if any) is the marker.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hilloc.devices.frames import LidarScan
+from hilloc.estimators.types import Detection
+
+
+@dataclass(frozen=True)
+class BarDetection:
+    """A candidate of the marker bar's axis in the lidar's frame (CCW bearing, metres)."""
+
+    lidar_id: str
+    bearing_rad: float
+    range_m: float
+    time_s: float
+    samples: int
+
+    def as_detection(self) -> Detection:
+        return Detection(self.bearing_rad, self.range_m)
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """``bar_radius_m``: the marker bar; ``bearing_noise_rad`` / ``range_noise_m``: the
+    per-sample noise the lidar is allowed (widens the foreground test and the size gate);
+    ``margin_m``: how much nearer than the background a sample must be."""
+
+    bar_radius_m: float = 0.02
+    bearing_noise_rad: float = math.radians(1.0)
+    range_noise_m: float = 0.02
+    margin_m: float = 0.08
+    min_range_m: float = 0.15
+    bins: int = 720
+
+    def __post_init__(self) -> None:
+        for name in ("bar_radius_m", "bearing_noise_rad", "range_noise_m", "margin_m", "min_range_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"DetectorConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if self.bins < 8:
+            raise ValueError(f"DetectorConfig.bins must be >= 8, got {self.bins}")
+
+
+class BackgroundModel:
+    """Median range of the static scene per bearing bin (inf where nothing ever returned)."""
+
+    def __init__(self, bins: int = 720) -> None:
+        self.bins = bins
+        self._samples: list[list[float]] = [[] for _ in range(bins)]
+        self._ranges: np.ndarray | None = None
+        self.scans_learned = 0
+
+    @classmethod
+    def from_ranges(cls, ranges_m: np.ndarray) -> BackgroundModel:
+        """A stored map: one background range per bin, bins evenly over (-pi, pi]."""
+        model = cls(len(ranges_m))
+        model._ranges = np.asarray(ranges_m, dtype=float)
+        return model
+
+    def _bin(self, angles: np.ndarray) -> np.ndarray:
+        return (np.floor((np.asarray(angles) + math.pi) / (2 * math.pi) * self.bins).astype(int)) % self.bins
+
+    def learn(self, scan: LidarScan) -> None:
+        for b, r in zip(self._bin(scan.angles_rad), scan.ranges_m, strict=True):
+            self._samples[b].append(float(r))
+        self._ranges = None
+        self.scans_learned += 1
+
+    @property
+    def ranges_m(self) -> np.ndarray:
+        if self._ranges is None:
+            self._ranges = np.array([np.median(s) if s else math.inf for s in self._samples])
+        return self._ranges
+
+    def nearest_within(self, angles: np.ndarray, slack_rad: float) -> np.ndarray:
+        """For each angle, the nearest background range over the bins within +-slack."""
+        ranges = self.ranges_m
+        reach = int(math.ceil(slack_rad / (2 * math.pi / self.bins)))
+        centre = self._bin(angles)
+        offsets = np.arange(-reach, reach + 1)
+        return ranges[(centre[:, None] + offsets[None, :]) % self.bins].min(axis=1)
+
+
+def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorConfig) -> list[BarDetection]:
+    """Candidate detections of the bar in one scan, nearest first."""
+    angles, ranges, times = scan.angles_rad, scan.ranges_m, scan.sample_times_s
+    if len(scan) == 0:
+        return []
+    slack = config.bearing_noise_rad + 2 * math.pi / background.bins
+    behind = background.nearest_within(angles, slack)
+    foreground = (ranges < behind - config.margin_m) & (ranges >= config.min_range_m)
+    index = np.nonzero(foreground)[0]
+    if index.size == 0:
+        return []
+    order = index[np.argsort(angles[index])]
+    clusters = _clusters(angles[order], ranges[order], config)
+    out = []
+    for members in (part for c in clusters for part in _bar_parts(c, angles[order], ranges[order], config)):
+        k = order[members]
+        a, r = angles[k], ranges[k]
+        bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
+        out.append(BarDetection(scan.lidar_id, bearing, float(np.median(r)) + config.bar_radius_m,
+                                float(times[k].mean()), int(k.size)))  # fmt: skip
+    return sorted(out, key=lambda d: d.range_m)
+
+
+def _reach(config: DetectorConfig, range_m: float) -> float:
+    """How far apart (metres) two samples of the same bar can appear at ``range_m``: the
+    bar's diameter, the range noise of both, their bearing noise, one sample spacing."""
+    spacing = math.radians(1.5)
+    return 2 * config.bar_radius_m + 2 * config.range_noise_m + range_m * (2 * config.bearing_noise_rad + spacing)
+
+
+def _clusters(angles: np.ndarray, ranges: np.ndarray, config: DetectorConfig) -> list[np.ndarray]:
+    """Runs of samples (sorted by angle, wrapping at +-pi) each within reach of the next."""
+    n = len(angles)
+    xs, ys = ranges * np.cos(angles), ranges * np.sin(angles)
+    nxt = np.roll(np.arange(n), -1)
+    gaps = np.hypot(xs[nxt] - xs, ys[nxt] - ys)
+    joined = (gaps <= np.array([_reach(config, r) for r in np.minimum(ranges, ranges[nxt])])) & (n > 1)
+    if joined.all():
+        return [np.arange(n)]
+    start = int(np.nonzero(~joined)[0][0]) + 1  # a run starts after a break
+    clusters, current = [], []
+    for step in range(n):
+        i = (start + step) % n
+        current.append(i)
+        if not joined[i]:
+            clusters.append(np.array(current))
+            current = []
+    return clusters
+
+
+def _bar_parts(members: np.ndarray, angles: np.ndarray, ranges: np.ndarray, config: DetectorConfig) -> list[np.ndarray]:
+    """The bar-sized parts of a cluster. A cluster too large to be the bar is split at its
+    widest gap if that gap stands out (three times the median gap): a bar standing next to a
+    leg is two objects; a wall or a bin, sampled evenly, is one and is dropped."""
+    if _bar_sized(angles[members], ranges[members], config):
+        return [members]
+    if len(members) == 2:
+        return [members[:1], members[1:]]
+    xs, ys = ranges[members] * np.cos(angles[members]), ranges[members] * np.sin(angles[members])
+    gaps = np.hypot(np.diff(xs), np.diff(ys))
+    widest = int(np.argmax(gaps))
+    if gaps[widest] < 3 * float(np.median(gaps)):
+        return []
+    return _bar_parts(members[: widest + 1], angles, ranges, config) + _bar_parts(
+        members[widest + 1 :], angles, ranges, config
+    )
+
+
+def _bar_sized(angles: np.ndarray, ranges: np.ndarray, config: DetectorConfig) -> bool:
+    """Whether a cluster is no larger than the bar can look under the noise bounds."""
+    xs, ys = ranges * np.cos(angles), ranges * np.sin(angles)
+    extent = float(np.hypot(xs[:, None] - xs[None, :], ys[:, None] - ys[None, :]).max())
+    return extent <= _reach(config, float(ranges.max()))
