@@ -186,3 +186,20 @@ def test_unreachable_port_is_named_and_no_thread_is_left():
 def test_missing_port_is_a_config_error():
     with pytest.raises(ValueError, match="port is empty"):
         RPLidarReader("lidar1", "")
+
+
+def test_on_a_pty_the_dtr_ioctl_fails_and_is_counted_not_fatal():
+    import os
+
+    master, slave = os.openpty()
+    try:
+        reader = RPLidarReader("lidar1", os.ttyname(slave), timeout_s=0.3, reconnect_delay_s=0.1).start()
+        time.sleep(0.8)
+        reader.stop()
+    finally:
+        os.close(master)
+        os.close(slave)
+    h = reader.health()
+    assert h.dtr_unavailable >= 1
+    assert "GET_INFO" in h.last_error  # nothing answers on the other end: a timeout, named
+    assert not reader.running
