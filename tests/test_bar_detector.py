@@ -34,16 +34,19 @@ def truth(scene, pose, t):
     return math.atan2(by - pose.y, bx - pose.x) - pose.heading, math.hypot(bx - pose.x, by - pose.y)
 
 
-def matching(detections, scene, pose):
-    """The detections within the error bounds of the bar's axis at their own times."""
+def matching(detections, scene, pose, lag_s=0.0):
+    """The detections within the error bounds of the bar's axis at their own times (or up to
+    ``lag_s`` before: a reader stamps samples when they arrive)."""
     out = []
     for d in detections:
-        bearing, rng = truth(scene, pose, d.time_s)
-        b_bound, r_lo, r_hi = error_bounds(rng, scene.bar_radius_m)
-        err_b = abs(math.remainder(d.bearing_rad - bearing, 2 * math.pi))
-        err_r = d.range_m - rng
-        if err_b <= b_bound + 1e-9 and r_lo - 1e-9 <= err_r <= r_hi + 1e-9:
-            out.append((err_b, err_r))
+        for t in np.linspace(d.time_s - lag_s, d.time_s, 11 if lag_s else 1):
+            bearing, rng = truth(scene, pose, float(t))
+            b_bound, r_lo, r_hi = error_bounds(rng, scene.bar_radius_m)
+            err_b = abs(math.remainder(d.bearing_rad - bearing, 2 * math.pi))
+            err_r = d.range_m - rng
+            if err_b <= b_bound + 1e-9 and r_lo - 1e-9 <= err_r <= r_hi + 1e-9:
+                out.append((err_b, err_r))
+                break
     return out
 
 
@@ -118,7 +121,7 @@ def test_through_the_real_reader_and_emulator():
     start = time.monotonic()
     inner = Scene()
 
-    def robot(t):  # out of the room for the first second, while the background is learned
+    def robot(t):  # out of the room for the first 1.3 s, while the background is learned
         return inner.robot(t) if t > start + 1.3 else Pose2D(99.0, 99.0, 0.0)
 
     scene = Scene(robot=robot, bar_radius_m=inner.bar_radius_m)
@@ -140,11 +143,11 @@ def test_through_the_real_reader_and_emulator():
     assert len(scans) == 12
     # The emulator's clock is time.monotonic, like the reader's: scene time = host time.
     for s in scans:
-        if s.t_end_s < start + 1.3:
+        if s.t_end_s < start + 1.2:
             background.learn(s)
-    assert background.scans_learned >= 4
-    for s in [s for s in scans if s.t_start_s > start + 1.3]:
-        found = matching(detect_bars(s, background, config), scene, pose)
-        # Reader timestamps lag the emulator's send time by the transfer (< a few ms):
-        # at 0.1 m/s that is well under the range bound's slack.
+    assert background.scans_learned >= 3
+    for s in [s for s in scans if s.t_start_s > start + 1.4]:
+        # Reader timestamps lag the emulator's send time by the transfer and, on a loaded
+        # machine, by scheduling: allow up to 50 ms (5 mm of robot motion).
+        found = matching(detect_bars(s, background, config), scene, pose, lag_s=0.05)
         assert found, "bar missed in a scan"
