@@ -7,7 +7,18 @@ import pytest
 
 from hilloc.devices.natnet import protocol as n
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "testdata" / "natnet-motive2.1"
+
+def _find_data() -> Path:
+    """shared/testdata lies beside the repository (as on the lab's machines and in CI)."""
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        candidate = parent / "shared" / "testdata" / "natnet-motive2.1"
+        if candidate.is_dir():
+            return candidate
+    return here.parents[2] / "shared" / "testdata" / "natnet-motive2.1"
+
+
+DATA = _find_data()
 V3 = (3, 0)
 
 
