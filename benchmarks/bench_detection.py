@@ -3,11 +3,12 @@
     python benchmarks/bench_detection.py [--scans N]
 
 For each lidar of the paper's lab, scans are simulated from a cluttered scene (a walking
-person, a chair leg) with per-sample noise drawn inside (e_a, e_r); the detection nearest the
-true bar axis (at the detection's own time) gives the error. Printed: how often the bar was
-found when it was hit, the largest bearing and range errors, and the bounds the noise and the
-bar radius imply (e_a + asin(R / (D - R)), and [-e_r, e_r + R]); then the median time of
-``detect_bars`` per scan against the median time of simulating the scan (same process).
+person, a chair leg) with per-sample noise drawn inside (e_a, e_r). Printed: in how many of
+the scans that hit the bar a detection lies within the bounds the noise and the bar radius
+imply (e_a + asin(R / (D - R)) in bearing, [-e_r, e_r + R] in range, at the detection's own
+time), the largest errors of those, the candidates per scan, and the median time of
+``detect_bars`` against the median time of simulating the scan (same process). Misses are
+the bar within the detector's resolution of clutter (see ``hilloc.perception.bar_detector``).
 """
 
 from __future__ import annotations
@@ -53,13 +54,14 @@ def run(e_a: float, e_r: float, scans: int) -> None:
             for d in detections:
                 bx, by = scene.bar_centre(d.time_s)
                 rng_true = math.hypot(bx - pose.x, by - pose.y)
-                err_b = abs(
-                    math.remainder(d.bearing_rad - math.atan2(by - pose.y, bx - pose.x) + pose.heading, 2 * math.pi)
-                )
+                bearing_true = math.atan2(by - pose.y, bx - pose.x) - pose.heading
+                err_b = abs(math.remainder(d.bearing_rad - bearing_true, 2 * math.pi))
                 err_r = d.range_m - rng_true
-                if best is None or err_b + abs(err_r) < best[0] + abs(best[1]):
-                    best = (err_b, err_r, e_a + math.asin(scene.bar_radius_m / (rng_true - scene.bar_radius_m)))
-            if best and best[0] < 3 * best[2] and abs(best[1]) < 0.2:
+                bound = e_a + math.asin(scene.bar_radius_m / (rng_true - scene.bar_radius_m))
+                if err_b <= bound and -e_r <= err_r <= e_r + scene.bar_radius_m:
+                    best = (err_b, err_r, bound)
+                    break
+            if best:
                 found += 1
                 worst_b, worst_r, bound_b = max(worst_b, best[0]), max(worst_r, abs(best[1])), max(bound_b, best[2])
         print(

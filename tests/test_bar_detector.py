@@ -57,11 +57,15 @@ def separable(scene, pose, t, margin):
                    bar_radius_m=scene.bar_radius_m, robot=lambda _t: Pose2D(99.0, 99.0, 0.0))  # fmt: skip
     bearing, rng = truth(scene, pose, t)
     world = pose.heading + bearing
-    behind = min(static.ray_cast((pose.x, pose.y), world + k * E_A, t) for k in np.linspace(-1.5, 1.5, 7))
-    # A bar within a hand's width of a walking leg is not told apart from it at this noise
-    # (the detector reports the pair or nothing): such scans are not counted.
+    # The detector compares a sample with the background over its bearing noise and a bin
+    # either side; the bar's samples lie within asin(R / D) of its axis, plus their noise.
+    window = math.asin(scene.bar_radius_m / rng) + 2 * E_A + 2 * math.radians(1.0)
+    behind = min(static.ray_cast((pose.x, pose.y), world + k, t) for k in np.linspace(-window, window, 25))
+    # A bar closer to another object than the detector's joining reach (2R + 2 e_r +
+    # D (2 e_a + 1.5 deg), 15 cm at 1 m here) is one cluster with it: not counted.
     bx, by = scene.bar_centre(t)
-    crowded = any(math.hypot(x - bx, y - by) - r - scene.bar_radius_m < 0.1 for x, y, r in scene.cylinders(t)[1:])
+    reach = 2 * scene.bar_radius_m + 2 * E_R + rng * (2 * E_A + math.radians(1.5))
+    crowded = any(math.hypot(x - bx, y - by) - r - scene.bar_radius_m < reach for x, y, r in scene.cylinders(t)[1:])
     return rng + scene.bar_radius_m < behind - margin - 2 * E_R and not crowded
 
 
@@ -86,7 +90,7 @@ def test_bar_found_in_every_scan_where_it_is_visible(lidar):
         checked += 1
         found = matching(detections, scene, pose)
         assert found, f"t={t:.2f}: bar missed; detections {detections}"
-    assert checked > 60
+    assert checked >= 45  # most scans count: the bar is usually clear of the clutter
 
 
 def test_nothing_but_the_background_gives_no_detection():

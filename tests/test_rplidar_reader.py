@@ -205,3 +205,15 @@ def test_on_a_pty_the_dtr_ioctl_fails_and_is_counted_not_fatal():
     assert h.dtr_unavailable >= 1
     assert "GET_INFO" in h.last_error  # nothing answers on the other end: a timeout, named
     assert not reader.running
+
+
+def test_emulator_keeps_within_the_baud_rate(emulator):
+    reader = RPLidarReader("lidar1", emulator.url).start()
+    try:
+        assert collect(reader, 1)
+        before, t0 = reader.health().bytes_received, time.monotonic()
+        time.sleep(1.0)
+        rate = (reader.health().bytes_received - before) / (time.monotonic() - t0)
+    finally:
+        reader.stop()
+    assert 0.8 * 10000 < rate <= 1.05 * 115200 / 10  # 2000 nodes/s x 5 bytes, under 8N1 at 115200

@@ -4,10 +4,11 @@ At ~1 deg between samples a bar a few centimetres thick at 1-2 m returns one
 or two samples a revolution, often one, so everything here works from single
 samples:
 
-1. ``BackgroundModel``: the static scene as the median range in each bearing
-   bin over learning scans (walls dominate it even if a person crosses; learn
-   while the robot is away or moving, or load a stored map with
-   ``from_ranges``).
+1. ``BackgroundModel``: the static scene as a high quantile (80 %) of the ranges in
+   each bearing bin over learning scans. Whatever moves can only come *in front* of the
+   static scene, so the far end of the ranges is the background even if a person or
+   the robot crosses the bin in most learning scans (learn while the robot moves, or
+   load a stored map with ``from_ranges``).
 2. Foreground: samples nearer than every background bin within the bearing
    noise bound, by a margin.
 3. Clusters of neighbouring foreground samples, kept if no wider than a bar
@@ -18,6 +19,12 @@ samples:
 
 Every candidate is reported: the estimator's latent correspondence sorts
 out which (if any) is the marker.
+
+Resolution, from the noise bounds: samples of one bar can lie 2R + 2 e_r +
+D (2 e_a + 1.5 deg) apart (15 cm at D = 1 m with e_a = 1 deg, e_r = 2 cm), so
+a bar nearer than that to another object forms one cluster with it, and
+within e_a plus a bin of a nearer static object's bearing it is masked by
+that object's background. Such scans may give no detection of the bar.
 """
 
 from __future__ import annotations
@@ -56,7 +63,7 @@ class DetectorConfig:
     range_noise_m: float = 0.02
     margin_m: float = 0.08
     min_range_m: float = 0.15
-    bins: int = 720
+    bins: int = 360
 
     def __post_init__(self) -> None:
         for name in ("bar_radius_m", "bearing_noise_rad", "range_noise_m", "margin_m", "min_range_m"):
@@ -67,9 +74,12 @@ class DetectorConfig:
 
 
 class BackgroundModel:
-    """Median range of the static scene per bearing bin (inf where nothing ever returned)."""
+    """Range of the static scene per bearing bin (inf where nothing ever returned)."""
 
-    def __init__(self, bins: int = 720) -> None:
+    #: The quantile of a bin's ranges taken as the background.
+    QUANTILE = 0.8
+
+    def __init__(self, bins: int = 360) -> None:
         self.bins = bins
         self._samples: list[list[float]] = [[] for _ in range(bins)]
         self._ranges: np.ndarray | None = None
@@ -94,7 +104,7 @@ class BackgroundModel:
     @property
     def ranges_m(self) -> np.ndarray:
         if self._ranges is None:
-            self._ranges = np.array([np.median(s) if s else math.inf for s in self._samples])
+            self._ranges = np.array([np.quantile(s, self.QUANTILE) if s else math.inf for s in self._samples])
         return self._ranges
 
     def nearest_within(self, angles: np.ndarray, slack_rad: float) -> np.ndarray:

@@ -21,13 +21,16 @@ Trajectory = Callable[[float], Pose2D]
 def lissajous(
     centre: tuple[float, float], half_size: tuple[float, float], max_speed_mps: float, period_s: float = 60.0
 ) -> Trajectory:
-    """A smooth closed path whose speed never exceeds ``max_speed_mps`` (the robot's heading
-    turns slowly with time; an omnidirectional robot need not face where it goes)."""
+    """A smooth closed path that reaches (but never exceeds) ``max_speed_mps``; the robot's
+    heading turns slowly with time (an omnidirectional robot need not face where it goes)."""
     ax, ay = half_size
     w1 = 2 * math.pi / period_s
     w2 = 2 * w1
-    peak = math.hypot(ax * w1, ay * w2)
-    scale = min(1.0, max_speed_mps / peak) if peak > 0 else 1.0
+    # The fastest point of the path, found on a fine grid of one period (the speed is smooth):
+    # scale time so that it is 0.999 v_max.
+    t = [period_s * k / 20000 for k in range(20000)]
+    fastest = max(math.hypot(ax * w1 * math.cos(w1 * s), ay * w2 * math.cos(w2 * s + 0.7)) for s in t)
+    scale = 0.999 * max_speed_mps / fastest if fastest > 0 else 1.0
     w1, w2 = w1 * scale, w2 * scale
 
     def pose(t: float) -> Pose2D:
