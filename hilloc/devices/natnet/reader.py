@@ -22,17 +22,15 @@ the plane is X-Y and the yaw is about +Z.
 
 from __future__ import annotations
 
-import contextlib
 import math
-import queue
 import socket
 import struct
-import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from hilloc.devices.frames import MocapFrame, RigidBodyPose
 from hilloc.devices.natnet import protocol as n
+from hilloc.devices.threaded import DeviceReader
 
 
 class NatNetError(RuntimeError):
@@ -67,7 +65,7 @@ def floor_pose(position, orientation, up_axis: str) -> tuple[float, float, float
     raise ValueError(f"up_axis must be 'y' or 'z', got {up_axis!r}")
 
 
-class NatNetReader:
+class NatNetReader(DeviceReader[MocapFrame]):
     """Reads motion-capture frames into a bounded queue of ``MocapFrame`` (newest kept)."""
 
     def __init__(
@@ -87,6 +85,7 @@ class NatNetReader:
             raise ValueError(f"natnet.up_axis must be 'y' or 'z', got {up_axis!r}")
         if not rigid_bodies:
             raise ValueError("natnet.rigid_bodies is empty: name at least the robot's rigid body")
+        super().__init__("natnet", NatNetHealth(), queue_size, reconnect_delay_s=0.2)
         self.server = server
         self.rigid_bodies = tuple(rigid_bodies)
         self.up_axis = up_axis
@@ -95,54 +94,16 @@ class NatNetReader:
         self.data_port = data_port
         self.timeout_s = timeout_s
         self.clock = clock
-        self.frames: queue.Queue[MocapFrame] = queue.Queue(maxsize=queue_size)
-        self._stop = threading.Event()
-        self._health = NatNetHealth()
-        self._lock = threading.Lock()
-        self._thread: threading.Thread | None = None
         self._names: dict[int, str] = {}
 
-    def start(self) -> NatNetReader:
-        self._thread = threading.Thread(target=self._run, name="natnet", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout_s: float = 5.0) -> None:
-        self._stop.set()
-        if self._thread:
-            self._thread.join(timeout=timeout_s)
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def health(self) -> NatNetHealth:
-        with self._lock:
-            return self._health
-
-    def _count(self, **changes) -> None:
-        with self._lock:
-            h = self._health
-            updates = {
-                k: (getattr(h, k) + v if isinstance(v, int) and not isinstance(v, bool) else v)
-                for k, v in changes.items()
-            }
-            self._health = replace(h, **updates)
-
-    # ----- the thread -----------------------------------------------------------------------
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            sockets: list[socket.socket] = []
-            try:
-                sockets = self._open()
-                self._session(*sockets)
-            except Exception as e:  # noqa: BLE001 - a reader survives whatever its server does
-                self._count(last_error=f"{type(e).__name__}: {e}", connected=False)
-            finally:
-                for s in sockets:
-                    s.close()
-                self._count(connected=False)
-            self._stop.wait(0.2)
+    def _connect_and_read(self) -> None:
+        sockets = self._open()
+        try:
+            self._session(*sockets)
+        finally:
+            for s in sockets:
+                s.close()
+            self._count(connected=False)
 
     def _open(self) -> list[socket.socket]:
         command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -245,11 +206,6 @@ class NatNetReader:
                 RigidBodyPose(name, body.body_id, x, y, heading, height, body.tracking_valid, body.mean_error)
             )
         out = MocapFrame(frame.frame_number, frame.timestamp_s, received, time.time(), tuple(bodies))
-        try:
-            self.frames.put_nowait(out)
-        except queue.Full:
-            with contextlib.suppress(queue.Empty):
-                self.frames.get_nowait()
-            self.frames.put_nowait(out)
+        if self._put_newest(out):
             self._count(frames_dropped=1)
         self._count(frames=1)

@@ -25,16 +25,15 @@ from __future__ import annotations
 
 import contextlib
 import math
-import queue
-import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import serial
 
 from hilloc.devices.frames import LidarScan
 from hilloc.devices.rplidar import protocol as p
+from hilloc.devices.threaded import DeviceReader
 
 BYTES_PER_SECOND = p.BAUD_RATE / 10
 #: Consecutive valid frames needed to accept the first of them (costs ~1 ms of latency).
@@ -83,7 +82,7 @@ class _Revolution:
     times: list[float] = field(default_factory=list)
 
 
-class RPLidarReader:
+class RPLidarReader(DeviceReader[LidarScan]):
     """Reads full revolutions from one lidar into a bounded queue of ``LidarScan`` frames.
 
     ``expected_serial`` (32 hex digits from GET_INFO) makes a lidar on the wrong port an
@@ -107,61 +106,20 @@ class RPLidarReader:
             raise ValueError(f"lidar {lidar_id!r}: port is empty; give a device path or a pyserial URL")
         if scan_mode not in ("standard", "express"):
             raise ValueError(f"lidar {lidar_id!r}: scan_mode must be 'standard' or 'express', got {scan_mode!r}")
+        super().__init__(f"rplidar-{lidar_id}", ReaderHealth(), queue_size, reconnect_delay_s)
         self.lidar_id = lidar_id
         self.port = port
         self.expected_serial = expected_serial.upper() if expected_serial else None
         self.scan_mode = scan_mode
         self.timeout_s = timeout_s
-        self.reconnect_delay_s = reconnect_delay_s
         self.clock = clock
-        self.frames: queue.Queue[LidarScan] = queue.Queue(maxsize=queue_size)
-        self._stop = threading.Event()
-        self._health = ReaderHealth()
-        self._health_lock = threading.Lock()
-        self._thread: threading.Thread | None = None
 
-    # ----- life cycle -----------------------------------------------------------------------
-    def start(self) -> RPLidarReader:
-        self._thread = threading.Thread(target=self._run, name=f"rplidar-{self.lidar_id}", daemon=True)
-        self._thread.start()
-        return self
-
-    def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop the thread: sends STOP, stops the motor, closes the port."""
-        self._stop.set()
-        if self._thread:
-            self._thread.join(timeout=timeout_s)
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
-
-    def health(self) -> ReaderHealth:
-        with self._health_lock:
-            return self._health
-
-    def _count(self, **changes) -> None:
-        with self._health_lock:
-            h = self._health
-            updates = {
-                k: (getattr(h, k) + v if isinstance(v, int) and not isinstance(v, bool) else v)
-                for k, v in changes.items()
-            }
-            self._health = replace(h, **updates)
-
-    # ----- the thread -----------------------------------------------------------------------
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            port = None
-            try:
-                port = self._open()
-                self._session(port)
-            except Exception as e:  # noqa: BLE001 - a reader survives whatever its device does
-                self._count(last_error=f"{type(e).__name__}: {e}")
-            finally:
-                if port is not None:
-                    self._close(port)
-            self._stop.wait(self.reconnect_delay_s)
+    def _connect_and_read(self) -> None:
+        port = self._open()
+        try:
+            self._session(port)
+        finally:
+            self._close(port)
 
     def _open(self) -> serial.SerialBase:
         try:
@@ -346,11 +304,6 @@ class RPLidarReader:
             quality=np.asarray(revolution.quality, dtype=np.uint8),
             sample_times_s=times,
         )
-        try:
-            self.frames.put_nowait(scan)
-        except queue.Full:
-            with contextlib.suppress(queue.Empty):
-                self.frames.get_nowait()
-            self.frames.put_nowait(scan)
+        if self._put_newest(scan):
             self._count(scans_dropped=1)
         self._count(scans=1)
