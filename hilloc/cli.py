@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 
@@ -14,6 +15,30 @@ def _simulate(args: argparse.Namespace) -> int:
 
     summary = run_lab_simulation(steps=args.steps, seed=args.seed, noise=args.noise, out=sys.stdout)
     return 0 if summary.contained_steps == summary.steps and summary.failures == 0 else 1
+
+
+def _config_check(args: argparse.Namespace) -> int:
+    from hilloc.config import ConfigError, load_calibration, load_hardware
+
+    try:
+        hardware = load_hardware(args.hardware)
+        calibration = load_calibration(args.calibration, hardware)
+    except ConfigError as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+    print(
+        f"{hardware.path}: {hardware.lab_name}: {len(hardware.lidars)} lidars, NatNet server "
+        f"{hardware.natnet.server}:{hardware.natnet.command_port}, robot body {hardware.natnet.robot_body!r}"
+    )
+    for lidar in calibration.lidars:
+        print(
+            f"{calibration.path}: {lidar.lidar_id}: pose ({lidar.x_m:.3f} m, {lidar.y_m:.3f} m, "
+            f"{math.degrees(lidar.heading_rad):.2f} deg), e_a {math.degrees(lidar.bearing_bound_rad):.2f} deg, "
+            f"e_r {lidar.range_bound_m:.3f} m"
+        )
+    source = calibration.provenance.get("source", "not recorded")
+    print(f"{calibration.path}: v_max {calibration.max_speed_mps:.3f} m/s; source: {source}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,6 +63,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="noise drawn uniformly inside the bounds, or exactly at them (default: uniform)",
     )
     sim.set_defaults(handler=_simulate)
+    config = commands.add_parser("config", help="check the lab's hardware and calibration files")
+    config_commands = config.add_subparsers(dest="config_command", metavar="ACTION", required=True)
+    check = config_commands.add_parser(
+        "check",
+        help="validate the files and print what they say",
+        description="Validate hardware and calibration files as `hilloc live` reads them; on an error print one "
+        "line naming the file and field, and exit with code 2.",
+    )
+    check.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
+    check.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    check.set_defaults(handler=_config_check)
     return parser
 
 

@@ -1,0 +1,250 @@
+"""The lab's configuration files, read and validated: ``hardware/*.toml``, ``calibration/*.toml``.
+
+Files use the units people measure in (metres, degrees, seconds; field names say which:
+``heading_deg``); everything handed on is SI (radians). Any wrong or missing field is a
+``ConfigError`` whose message is one line naming the file, the field and what was
+expected, e.g. ``calibration/lab.toml: lidars[1].bearing_bound_deg: expected a positive
+angle in degrees, got -3``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+class ConfigError(ValueError):
+    """A configuration file that cannot be used; the message names file and field."""
+
+
+@dataclass(frozen=True)
+class LidarHardware:
+    lidar_id: str
+    port: str
+    serial: str | None
+    scan_mode: str
+
+
+@dataclass(frozen=True)
+class NatNetHardware:
+    server: str
+    command_port: int
+    local_address: str
+    multicast_group: str | None
+    up_axis: str
+    robot_body: str
+
+
+@dataclass(frozen=True)
+class Hardware:
+    """What is plugged in where, and the geometry of the robot and the test field."""
+
+    path: Path
+    lab_name: str
+    field_polygon: tuple[tuple[float, float], ...]
+    robot_radius_m: float
+    bar_radius_m: float
+    lidars: tuple[LidarHardware, ...]
+    natnet: NatNetHardware
+
+
+@dataclass(frozen=True)
+class LidarCalibration:
+    lidar_id: str
+    x_m: float
+    y_m: float
+    heading_rad: float
+    position_uncertainty_m: float
+    heading_uncertainty_rad: float
+    bearing_bound_rad: float
+    range_bound_m: float
+    clock_offset_s: float
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """What the guarantee rests on: lidar poses with their uncertainty, noise bounds, v_max."""
+
+    path: Path
+    max_speed_mps: float
+    lidars: tuple[LidarCalibration, ...]
+    provenance: dict[str, Any]
+
+    def lidar(self, lidar_id: str) -> LidarCalibration:
+        return next(c for c in self.lidars if c.lidar_id == lidar_id)
+
+
+class _Fields:
+    """Typed access to one TOML table, naming ``file: table.field`` in every error."""
+
+    def __init__(self, source: str, table: dict[str, Any], prefix: str) -> None:
+        self.source, self.table, self.prefix = source, table, prefix
+
+    def fail(self, key: str, expected: str, got: Any = None) -> ConfigError:
+        where = f"{self.prefix}{key}"
+        if got is None and key not in self.table:
+            return ConfigError(f"{self.source}: {where}: missing; expected {expected}")
+        return ConfigError(f"{self.source}: {where}: expected {expected}, got {got!r}")
+
+    def get(self, key: str, default: Any = ..., expected: str = "a value") -> Any:
+        if key not in self.table:
+            if default is ...:
+                raise self.fail(key, expected)
+            return default
+        return self.table[key]
+
+    def text(self, key: str, default: Any = ..., pattern: str | None = None, expected: str = "a string") -> Any:
+        value = self.get(key, default, expected)
+        if value is None and default is None:
+            return None
+        if not isinstance(value, str) or not value or (pattern and not re.fullmatch(pattern, value)):
+            raise self.fail(key, expected, value)
+        return value
+
+    def number(
+        self, key: str, expected: str, low: float = -math.inf, low_open: bool = False, default: Any = ...
+    ) -> float:
+        value = self.get(key, default, expected)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            raise self.fail(key, expected, value)
+        if value < low or (low_open and value == low):
+            raise self.fail(key, expected, value)
+        return float(value)
+
+    def choice(self, key: str, options: tuple[str, ...], default: Any = ...) -> str:
+        value = self.get(key, default, "one of " + ", ".join(repr(o) for o in options))
+        if value not in options:
+            raise self.fail(key, "one of " + ", ".join(repr(o) for o in options), value)
+        return value
+
+    def table_of(self, key: str) -> _Fields:
+        value = self.get(key, expected="a table")
+        if not isinstance(value, dict):
+            raise self.fail(key, "a table", value)
+        return _Fields(self.source, value, f"{self.prefix}{key}.")
+
+    def tables(self, key: str) -> list[_Fields]:
+        value = self.get(key, expected="a non-empty array of tables ([[" + key + "]])")
+        if not isinstance(value, list) or not value or not all(isinstance(v, dict) for v in value):
+            raise self.fail(key, "a non-empty array of tables ([[" + key + "]])", value)
+        return [_Fields(self.source, v, f"{self.prefix}{key}[{k}].") for k, v in enumerate(value)]
+
+
+def _read(path: Path | str) -> tuple[str, dict[str, Any], Path]:
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: no such file") from None
+    except OSError as e:
+        raise ConfigError(f"{source}: cannot be read: {e.strerror}") from None
+    try:
+        return source, tomllib.loads(text), path
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML: {e}") from None
+
+
+def _unique_ids(source: str, items: list[_Fields]) -> list[str]:
+    ids = []
+    for f in items:
+        lidar_id = f.text("id", pattern=r"[A-Za-z0-9_\-]+", expected="an id of letters, digits, '_' or '-'")
+        if lidar_id in ids:
+            raise f.fail("id", "an id not used by another lidar", lidar_id)
+        ids.append(lidar_id)
+    return ids
+
+
+def load_hardware(path: Path | str) -> Hardware:
+    source, data, path = _read(path)
+    root = _Fields(source, data, "")
+    lab = root.table_of("lab")
+    field = lab.get("field")
+    if (
+        not isinstance(field, list)
+        or len(field) < 3
+        or not all(isinstance(p, list) and len(p) == 2 and all(isinstance(v, int | float) for v in p) for p in field)
+    ):
+        raise lab.fail("field", "a polygon of at least 3 [x_m, y_m] points", field)
+    robot = root.table_of("robot")
+    lidar_tables = root.tables("lidars")
+    ids = _unique_ids(source, lidar_tables)
+    lidars = []
+    for lidar_id, f in zip(ids, lidar_tables, strict=True):
+        port = f.text("port", expected="a device path (/dev/rplidar-1) or a pyserial URL (socket://host:port)")
+        serial = f.text("serial", None, pattern=r"[0-9A-Fa-f]{32}", expected="the 32 hex digits GET_INFO returns")
+        lidars.append(
+            LidarHardware(
+                lidar_id,
+                port,
+                serial.upper() if serial else None,
+                f.choice("scan_mode", ("standard", "express"), "standard"),
+            )
+        )
+    nn = root.table_of("natnet")
+    natnet = NatNetHardware(
+        server=nn.text("server", expected="the Motive PC's address"),
+        command_port=int(nn.number("command_port", "a UDP port (1-65535)", low=1, default=1510)),
+        local_address=nn.text("local_address", "0.0.0.0"),
+        multicast_group=nn.text("multicast_group", None, expected="a multicast address or no entry for unicast"),
+        up_axis=nn.choice("up_axis", ("y", "z"), "y"),
+        robot_body=nn.text("robot_body", expected="the name of the robot's rigid body in Motive"),
+    )
+    if natnet.command_port > 65535:
+        raise nn.fail("command_port", "a UDP port (1-65535)", natnet.command_port)
+    return Hardware(
+        path=path,
+        lab_name=lab.text("name", "lab"),
+        field_polygon=tuple((float(x), float(y)) for x, y in field),
+        robot_radius_m=robot.number("radius_m", "a radius in metres >= 0", low=0),
+        bar_radius_m=robot.number("marker_bar_radius_m", "a radius in metres > 0", low=0, low_open=True),
+        lidars=tuple(lidars),
+        natnet=natnet,
+    )
+
+
+def load_calibration(path: Path | str, hardware: Hardware | None = None) -> Calibration:
+    """Read a calibration; with ``hardware``, also check that it covers every lidar."""
+    source, data, path = _read(path)
+    root = _Fields(source, data, "")
+    robot = root.table_of("robot")
+    lidar_tables = root.tables("lidars")
+    ids = _unique_ids(source, lidar_tables)
+    lidars = []
+    for lidar_id, f in zip(ids, lidar_tables, strict=True):
+        bearing = f.number("bearing_bound_deg", "a positive angle in degrees below 90", low=0, low_open=True)
+        if bearing >= 90:
+            raise f.fail("bearing_bound_deg", "a positive angle in degrees below 90", bearing)
+        lidars.append(
+            LidarCalibration(
+                lidar_id=lidar_id,
+                x_m=f.number("x_m", "a coordinate in metres"),
+                y_m=f.number("y_m", "a coordinate in metres"),
+                heading_rad=math.radians(f.number("heading_deg", "an angle in degrees")),
+                position_uncertainty_m=f.number("position_uncertainty_m", "a half-width in metres >= 0", low=0),
+                heading_uncertainty_rad=math.radians(
+                    f.number("heading_uncertainty_deg", "a half-width in degrees >= 0", low=0)
+                ),
+                bearing_bound_rad=math.radians(bearing),
+                range_bound_m=f.number("range_bound_m", "a distance in metres > 0", low=0, low_open=True),
+                clock_offset_s=f.number("clock_offset_s", "seconds (lidar clock minus OptiTrack clock)", default=0.0),
+            )
+        )
+    calibration = Calibration(
+        path=path,
+        max_speed_mps=robot.number("max_speed_mps", "a speed in m/s > 0", low=0, low_open=True),
+        lidars=tuple(lidars),
+        provenance=dict(data.get("provenance", {})),
+    )
+    if hardware is not None:
+        missing = [h.lidar_id for h in hardware.lidars if h.lidar_id not in ids]
+        if missing:
+            raise ConfigError(
+                f"{source}: lidars: no calibration for {', '.join(map(repr, missing))} "
+                f"(listed in {hardware.path}); calibrate them or remove them from the hardware file"
+            )
+    return calibration
