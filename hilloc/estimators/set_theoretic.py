@@ -129,6 +129,34 @@ class SetTheoreticLocalizer:
         self._heading = heading
         self._state = self._assemble(self._markers, self._sensors, heading)
 
+    def intersect_markers(self, sets: Sequence[ConvexPolygon], cause: str) -> StepStatus:
+        """Intersect each marker set with another set known to contain that marker (e.g. the
+        same marker's set before a delayed measurement was folded in). On an empty result the
+        state is left unchanged and the status names ``cause``."""
+        if len(sets) != len(self._markers):
+            raise ValueError(f"{len(sets)} sets given for {len(self._markers)} markers")
+        markers = []
+        for j, (p, q) in enumerate(zip(self._markers, sets, strict=True)):
+            new = p & q
+            if new.is_empty:
+                return StepStatus(False, f"marker {j}", cause)
+            markers.append(new)
+        self._markers = tuple(self._cap(p) for p in markers)
+        self._state = self._assemble(self._markers, self._sensors, self._heading)
+        return StepStatus(True)
+
+    def restore(self, state: LocalizerState) -> None:
+        """Go back to an earlier state of this estimator (its sets stay valid for their time)."""
+        self._markers, self._sensors, self._heading = state.markers, state.sensors, state.heading
+        self._state = state
+
+    def reinitialize(self, markers: Sequence[ConvexPolygon], heading: Arc = FULL_CIRCLE) -> None:
+        """Start the marker sets over (after an assumption was violated); sensor sets are kept."""
+        if len(markers) != len(self._markers) or any(p.is_empty for p in markers):
+            raise ValueError(f"reinitialize needs {len(self._markers)} non-empty marker sets")
+        self._markers, self._heading = tuple(markers), heading
+        self._state = self._assemble(self._markers, self._sensors, heading)
+
     def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> StepStatus:
         """Intersect the sets with what the detections allow, to a fixed point.
 

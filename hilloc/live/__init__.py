@@ -1,0 +1,1 @@
+"""The live service: the loop, its functional core (pipeline) and its sinks."""

@@ -1,0 +1,203 @@
+"""The live loop's functional core: lidar scans in, sets and checks out (no threads, no I/O).
+
+For each completed scan: learn the background (first scans of each lidar), detect the
+marker bar, ``predict`` by the time since the last update and ``update`` with that lidar's
+detections. Time is the detections' own time (the mean time of their samples), never when
+the loop ran.
+
+Out-of-order detections are the rule, not the exception: a lidar's scan completes up to a
+revolution after the bar was seen, so a detection from one lidar is often older than the
+last one folded in from another. Such a *late* detection (by ``lag`` seconds) is folded in
+soundly with the omnidirectional motion bound: the current set grown by v_max * lag holds
+where the marker was then; update that with the detection; grow it again by v_max * lag
+and intersect with the current set. Nothing is reordered and nothing is dropped unless it
+is older than ``max_lag_s`` (counted).
+
+An empty set (a bound or an assumption violated) is reported in the step's result, and the
+marker set starts over from the test field (counted as a re-initialisation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from hilloc.config import Calibration, Hardware
+from hilloc.devices.frames import LidarScan
+from hilloc.estimators import (
+    LocalizerConfig,
+    LocalizerState,
+    OmnidirectionalMotion,
+    RobotGeometry,
+    SensorModel,
+    SensorState,
+    SetTheoreticLocalizer,
+    StepStatus,
+)
+from hilloc.geometry import Arc, ConvexPolygon
+from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one scan did to the sets."""
+
+    step: int
+    lidar_id: str
+    time_s: float  # the time the sets refer to (the newest detection folded in)
+    detections: tuple[BarDetection, ...]
+    status: StepStatus
+    late_by_s: float  # > 0: the detections were older than the sets
+    reinitialized: bool
+    state: LocalizerState
+
+
+@dataclass(frozen=True)
+class Containment:
+    """The check against ground truth at one step."""
+
+    marker_inside: bool
+    body_inside: bool
+    marker_set_area_m2: float
+    boundary_distance_m: float  # from the true marker to the set's boundary (< 0: outside)
+
+
+def containment(state: LocalizerState, truth_xy: tuple[float, float], robot_radius_m: float) -> Containment:
+    """Is the true marker inside P_1 and the true robot disk inside P_xy?"""
+    marker = state.markers[0]
+    return Containment(
+        marker_inside=marker.contains(truth_xy),
+        body_inside=state.body.contains_disk(truth_xy, robot_radius_m),
+        marker_set_area_m2=marker.area,
+        boundary_distance_m=_signed_distance(marker, truth_xy),
+    )
+
+
+def _signed_distance(polygon: ConvexPolygon, point: tuple[float, float]) -> float:
+    pts = polygon.points
+    n = len(pts)
+    if n < 3:
+        return -math.inf
+    x, y = point
+    inside = math.inf
+    for k in range(n):
+        (ax, ay), (bx, by) = pts[k], pts[(k + 1) % n]
+        ex, ey = bx - ax, by - ay
+        inside = min(inside, (ex * (y - ay) - ey * (x - ax)) / math.hypot(ex, ey))
+    return inside
+
+
+class LabPipeline:
+    """Scans of the lab's lidars to guaranteed sets for its omnidirectional robot."""
+
+    def __init__(
+        self,
+        hardware: Hardware,
+        calibration: Calibration,
+        detector: DetectorConfig | None = None,
+        background_scans: int = 10,
+        max_lag_s: float = 1.0,
+        localizer_config: LocalizerConfig | None = None,
+    ) -> None:
+        self.hardware = hardware
+        self.calibration = calibration
+        self.lidar_index = {h.lidar_id: k for k, h in enumerate(hardware.lidars)}
+        self.detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
+        self.backgrounds = {h.lidar_id: BackgroundModel(self.detector.bins) for h in hardware.lidars}
+        self.background_scans = background_scans
+        self.max_lag_s = max_lag_s
+        self.field = ConvexPolygon.hull(hardware.field_polygon)
+        sensors, models = [], []
+        for h in hardware.lidars:
+            c = calibration.lidar(h.lidar_id)
+            u = c.position_uncertainty_m
+            sensors.append(
+                SensorState(
+                    ConvexPolygon.box(c.x_m - u, c.y_m - u, c.x_m + u, c.y_m + u),
+                    Arc.around(c.heading_rad, c.heading_uncertainty_rad),
+                )
+            )
+            # The detector may report clutter, and never reports a scan without the bar as
+            # bar-free: a scan with candidates is assumed to hold the bar among them.
+            models.append(SensorModel(c.bearing_bound_rad, c.range_bound_m, clutter=True, all_markers_detected=True))
+        self.localizer = SetTheoreticLocalizer(
+            markers=[self.field],
+            sensors=sensors,
+            models=models,
+            geometry=RobotGeometry(((0.0, 0.0),), hardware.robot_radius_m),
+            motion=OmnidirectionalMotion(calibration.max_speed_mps),
+            config=localizer_config,
+        )
+        self.time_s: float | None = None
+        self.steps = 0
+        self.reinitializations = 0
+        self.late_updates = 0
+        self.too_late = 0
+        self.empty_events: list[StepStatus] = []
+
+    def process(self, scan: LidarScan) -> StepResult | None:
+        """Fold one scan in; None while that lidar's background is still being learned."""
+        if scan.lidar_id not in self.lidar_index:
+            raise ValueError(f"scan from unknown lidar {scan.lidar_id!r}; configured: {sorted(self.lidar_index)}")
+        background = self.backgrounds[scan.lidar_id]
+        if background.scans_learned < self.background_scans:
+            background.learn(self._corrected(scan))
+            return None
+        scan = self._corrected(scan)
+        detections = tuple(detect_bars(scan, background, self.detector))
+        if not detections:
+            return None  # nothing seen: nothing to fold in (time advances with the next update)
+        t = sum(d.time_s for d in detections) / len(detections)
+        self.steps += 1
+        index = self.lidar_index[scan.lidar_id]
+        measurement = {index: [d.as_detection() for d in detections]}
+        late_by = 0.0
+        if self.time_s is None:
+            self.time_s = t
+            status = self.localizer.update(measurement)
+        elif t >= self.time_s:
+            self.localizer.predict(t - self.time_s)
+            self.time_s = t
+            status = self.localizer.update(measurement)
+        else:
+            late_by = self.time_s - t
+            if late_by > self.max_lag_s:
+                self.too_late += 1
+                return StepResult(self.steps, scan.lidar_id, self.time_s, detections,
+                                  StepStatus(True), late_by, False, self.localizer.state)  # fmt: skip
+            status = self._late_update(measurement, late_by)
+        reinitialized = False
+        if not status.ok:
+            self.empty_events.append(status)
+            self.localizer.reinitialize([self.field])
+            self.reinitializations += 1
+            reinitialized = True
+        return StepResult(self.steps, scan.lidar_id, self.time_s, detections, status, late_by, reinitialized,
+                          self.localizer.state)  # fmt: skip
+
+    def _late_update(self, measurement, late_by: float) -> StepStatus:
+        """Fold in detections ``late_by`` seconds older than the sets (see the module doc)."""
+        now = self.localizer.state
+        self.localizer.predict(late_by)  # back in time: the omnidirectional bound is symmetric
+        status = self.localizer.update(measurement)
+        if not status.ok:
+            self.localizer.restore(now)
+            return status
+        self.localizer.predict(late_by)
+        self.late_updates += 1
+        status = self.localizer.intersect_markers(now.markers, "a late detection and the current set")
+        if not status.ok:
+            self.localizer.restore(now)
+        return status
+
+    def _corrected(self, scan: LidarScan) -> LidarScan:
+        """The scan on the OptiTrack clock (the calibration's clock offset removed)."""
+        offset = self.calibration.lidar(scan.lidar_id).clock_offset_s
+        if offset == 0.0:
+            return scan
+        return replace(
+            scan,
+            t_start_s=scan.t_start_s - offset,
+            t_end_s=scan.t_end_s - offset,
+            sample_times_s=scan.sample_times_s - offset,
+        )
