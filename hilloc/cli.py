@@ -41,6 +41,77 @@ def _config_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_config(args: argparse.Namespace):
+    from hilloc.config import load_calibration, load_hardware
+
+    hardware = load_hardware(args.hardware)
+    calibration = load_calibration(args.calibration, hardware)
+    return hardware, calibration
+
+
+def _default_viewer() -> str:
+    import os
+
+    return "spawn" if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") else "none"
+
+
+def _live(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hilloc.config import ConfigError
+    from hilloc.live.service import run_live
+
+    try:
+        hardware, calibration = _load_config(args)
+        unplug = None
+        if args.sim_unplug:
+            lidar, at, duration = _unplug_spec(args.sim_unplug, [h.lidar_id for h in hardware.lidars])
+            unplug = (lidar, at, duration)
+    except ConfigError as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+    viewer = args.viewer or _default_viewer()
+    summary = run_live(
+        hardware, calibration, Path(args.hardware).read_text(), Path(args.calibration).read_text(),
+        Path(args.recordings), args.duration, session=args.session,
+        viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
+    )  # fmt: skip
+    contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
+    return 0 if contained else 1
+
+
+def _unplug_spec(text: str, lidars: list[str]) -> tuple[str, float, float]:
+    from hilloc.config import ConfigError
+
+    try:
+        lidar, at, duration = text.split(":")
+        at_s, duration_s = float(at), float(duration)
+    except ValueError:
+        raise ConfigError(f"--sim-unplug: expected LIDAR:AT_S:DURATION_S, got {text!r}") from None
+    if lidar not in lidars:
+        raise ConfigError(f"--sim-unplug: unknown lidar {lidar!r}; configured: {', '.join(lidars)}")
+    return lidar, at_s, duration_s
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hilloc.config import ConfigError
+    from hilloc.live.service import replay
+
+    log = Path(args.log)
+    if not log.is_file():
+        print(f"hilloc: {log}: no such file", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else log.with_name(log.stem + "-replay.rrd")
+    try:
+        replay(log, out, args.hardware, args.calibration, out=sys.stdout)
+    except (ConfigError, ValueError) as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hilloc",
@@ -74,6 +145,40 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
     check.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
     check.set_defaults(handler=_config_check)
+
+    live = commands.add_parser(
+        "live",
+        help="run the localization service: lidars + OptiTrack -> sets, to Rerun and recordings/",
+        description="Read the lidars and OptiTrack, estimate guaranteed sets, stream them to the Rerun viewer "
+        "and save recordings/<session>.rrd and the raw log recordings/<session>.mcap.",
+    )
+    live.add_argument("--sim", action="store_true", help="use the emulated lab instead of the devices")
+    live.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
+    live.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
+    live.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    live.add_argument("--recordings", default="recordings", help="where to write the session (default: recordings)")
+    live.add_argument("--session", default=None, help="session name (default: session-<date>-<time>)")
+    live.add_argument(
+        "--viewer",
+        choices=("spawn", "connect", "none"),
+        default=None,
+        help="spawn a Rerun viewer, connect to a running one, or none (default: spawn if there is a screen)",
+    )
+    live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
+                      help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
+    live.set_defaults(handler=_live)
+
+    rep = commands.add_parser(
+        "replay",
+        help="run the estimator offline over a raw log and write a new .rrd",
+        description="Replay a raw log (recordings/<session>.mcap) through the estimator as fast as it goes; the "
+        "same log and config give the same sets, bit for bit.",
+    )
+    rep.add_argument("log", help="the raw log (.mcap)")
+    rep.add_argument("--out", default=None, help="the .rrd to write (default: <log>-replay.rrd)")
+    rep.add_argument("--hardware", default=None, help="override the hardware config recorded in the log")
+    rep.add_argument("--calibration", default=None, help="override the calibration recorded in the log")
+    rep.set_defaults(handler=_replay)
     return parser
 
 

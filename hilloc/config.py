@@ -134,15 +134,17 @@ class _Fields:
         return [_Fields(self.source, v, f"{self.prefix}{key}[{k}].") for k, v in enumerate(value)]
 
 
-def _read(path: Path | str) -> tuple[str, dict[str, Any], Path]:
+def _read(path: Path | str, text: str | None = None) -> tuple[str, dict[str, Any], Path]:
+    """Parse a TOML file, or ``text`` said to come from ``path`` (e.g. a recording's copy)."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: no such file") from None
-    except OSError as e:
-        raise ConfigError(f"{source}: cannot be read: {e.strerror}") from None
+    if text is None:
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(f"{source}: no such file") from None
+        except OSError as e:
+            raise ConfigError(f"{source}: cannot be read: {e.strerror}") from None
     try:
         return source, tomllib.loads(text), path
     except tomllib.TOMLDecodeError as e:
@@ -159,8 +161,8 @@ def _unique_ids(source: str, items: list[_Fields]) -> list[str]:
     return ids
 
 
-def load_hardware(path: Path | str) -> Hardware:
-    source, data, path = _read(path)
+def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
+    source, data, path = _read(path, text)
     root = _Fields(source, data, "")
     lab = root.table_of("lab")
     field = lab.get("field")
@@ -207,9 +209,9 @@ def load_hardware(path: Path | str) -> Hardware:
     )
 
 
-def load_calibration(path: Path | str, hardware: Hardware | None = None) -> Calibration:
+def load_calibration(path: Path | str, hardware: Hardware | None = None, text: str | None = None) -> Calibration:
     """Read a calibration; with ``hardware``, also check that it covers every lidar."""
-    source, data, path = _read(path)
+    source, data, path = _read(path, text)
     root = _Fields(source, data, "")
     robot = root.table_of("robot")
     lidar_tables = root.tables("lidars")

@@ -1,9 +1,13 @@
 """Typed, timestamped frames: what device readers hand downstream (SI units, CCW angles).
 
 Times are host ``time.monotonic()`` seconds (``t_*_s``) plus wall-clock seconds for
-the record (``wall_time_s``). Each lidar sample keeps its own time: a revolution takes
-~180 ms, in which the robot moves up to 1.8 cm, so a detection must carry the time of its
-own samples, not the scan's.
+the record (``wall_time_s``). Lidar samples are stamped when their bytes arrive (back-dated
+by their position in the read at the baud rate); a read returns within 5 ms, so stamps run
+up to ~5 ms late, plus the USB latency: a constant part is the clock offset calibration
+fits, the rest is under a millimetre of robot motion at 0.1 m/s.
+
+Each lidar sample keeps its own time: a revolution takes ~180 ms, in which the robot moves
+up to 1.8 cm, so a detection must carry the time of its own samples, not the scan's.
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import queue
 import threading
-from dataclasses import replace
+from dataclasses import fields
 from typing import Generic, TypeVar
 
 Frame = TypeVar("Frame")
@@ -25,7 +25,8 @@ class DeviceReader(Generic[Frame]):
         self.reconnect_delay_s = reconnect_delay_s
         self._name = name
         self._stop = threading.Event()
-        self._health = health
+        self._health_type = type(health)
+        self._fields = {f.name: getattr(health, f.name) for f in fields(health)}
         self._health_lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
@@ -47,17 +48,17 @@ class DeviceReader(Generic[Frame]):
     def health(self):
         """A snapshot of the counters (a frozen dataclass)."""
         with self._health_lock:
-            return self._health
+            return self._health_type(**self._fields)
 
     def _count(self, **changes) -> None:
-        """Add to integer counters; set the other fields."""
+        """Add to integer counters; set the other fields (cheap: called per chunk read)."""
         with self._health_lock:
-            h = self._health
-            updates = {
-                k: (getattr(h, k) + v if isinstance(v, int) and not isinstance(v, bool) else v)
-                for k, v in changes.items()
-            }
-            self._health = replace(h, **updates)
+            fields = self._fields
+            for k, v in changes.items():
+                if isinstance(v, int) and not isinstance(v, bool):
+                    fields[k] += v
+                else:
+                    fields[k] = v
 
     def _put_newest(self, frame: Frame) -> bool:
         """Queue a frame, dropping the oldest when full; returns whether one was dropped."""

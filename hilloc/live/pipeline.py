@@ -144,13 +144,19 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         scan = self._corrected(scan)
-        detections = tuple(detect_bars(scan, background, self.detector))
+        return self.fold(scan.lidar_id, detect_bars(scan, background, self.detector))
+
+    def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
+        """Fold one lidar's detections (from a scan, or from a detection-only log) into the
+        sets; None when there are none (time advances with the next update)."""
+        if lidar_id not in self.lidar_index:
+            raise ValueError(f"detections from unknown lidar {lidar_id!r}; configured: {sorted(self.lidar_index)}")
+        detections = tuple(detections)
         if not detections:
-            return None  # nothing seen: nothing to fold in (time advances with the next update)
+            return None
         t = sum(d.time_s for d in detections) / len(detections)
         self.steps += 1
-        index = self.lidar_index[scan.lidar_id]
-        measurement = {index: [d.as_detection() for d in detections]}
+        measurement = {self.lidar_index[lidar_id]: [d.as_detection() for d in detections]}
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t
@@ -163,7 +169,7 @@ class LabPipeline:
             late_by = self.time_s - t
             if late_by > self.max_lag_s:
                 self.too_late += 1
-                return StepResult(self.steps, scan.lidar_id, self.time_s, detections,
+                return StepResult(self.steps, lidar_id, self.time_s, detections,
                                   StepStatus(True), late_by, False, self.localizer.state)  # fmt: skip
             status = self._late_update(measurement, late_by)
         reinitialized = False
@@ -172,7 +178,7 @@ class LabPipeline:
             self.localizer.reinitialize([self.field])
             self.reinitializations += 1
             reinitialized = True
-        return StepResult(self.steps, scan.lidar_id, self.time_s, detections, status, late_by, reinitialized,
+        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
                           self.localizer.state)  # fmt: skip
 
     def _late_update(self, measurement, late_by: float) -> StepStatus:

@@ -80,7 +80,7 @@ class NatNetEmulator:
         self._threads: list[threading.Thread] = []
         self._t0 = clock()
         self.frames_sent = 0
-        #: (frame number, emulator time, lab x, y, heading) of the first body, for tests.
+        #: (frame number, shared-clock time, lab x, y, heading) of the robot, for tests.
         self.truth_log: list[tuple[int, float, float, float, float]] = []
 
     # ----- life cycle -----------------------------------------------------------------------
@@ -133,9 +133,10 @@ class NatNetEmulator:
             )
         )
 
-    def frame(self, number: int, t: float) -> n.FrameOfData:
-        """The frame at emulator time t (seconds since start)."""
-        pose = self.scene.robot(t)
+    def frame(self, number: int, t: float, scene_time: float | None = None) -> n.FrameOfData:
+        """The frame at server time t (seconds since start); the scene is sampled at
+        ``scene_time`` (the emulators' shared clock; default t)."""
+        pose = self.scene.robot(t if scene_time is None else scene_time)
         bodies = []
         for b in self.bodies:
             position, orientation = motive_pose(pose.x, pose.y, pose.heading, b.height_m, self.up_axis)
@@ -195,9 +196,11 @@ class NatNetEmulator:
             t = now - self._t0
             if now < self._silent_until:
                 continue
-            frame = self.frame(number, t)
-            pose = self.scene.robot(t)
-            self.truth_log.append((number, t, pose.x, pose.y, pose.heading))
+            # The scene runs on the shared clock (as the lidar emulators' do); the frame's own
+            # timestamp counts from the server's start, as Motive's does.
+            frame = self.frame(number, t, scene_time=now)
+            pose = self.scene.robot(now)
+            self.truth_log.append((number, now, pose.x, pose.y, pose.heading))
             datagram = n.packet(n.MessageId.FRAME_OF_DATA, frame.encode(self.version))
             with self._lock:
                 clients = [c for c, seen in self._clients.items() if now - seen < self.client_timeout_s]

@@ -123,7 +123,7 @@ class RPLidarReader(DeviceReader[LidarScan]):
 
     def _open(self) -> serial.SerialBase:
         try:
-            port = serial.serial_for_url(self.port, baudrate=p.BAUD_RATE, timeout=0.05, do_not_open=True)
+            port = serial.serial_for_url(self.port, baudrate=p.BAUD_RATE, timeout=0.005, do_not_open=True)
             port.open()
         except (serial.SerialException, OSError, ValueError) as e:
             raise DeviceError(f"lidar {self.lidar_id!r}: cannot open port {self.port!r}: {e}") from e
@@ -178,7 +178,7 @@ class RPLidarReader(DeviceReader[LidarScan]):
         port.reset_input_buffer()
         deadline = self.clock() + 0.05
         while self.clock() < deadline:
-            junk = port.read(port.in_waiting or 1)
+            junk = port.read(4096)
             if junk:
                 self._count(bytes_received=len(junk), bytes_dropped=len(junk))
 
@@ -219,8 +219,11 @@ class RPLidarReader(DeviceReader[LidarScan]):
         previous_capsule: tuple[p.ExpressCapsule, float] | None = None
         last_data = self.clock()
         in_resync = True  # not counted as a resync: the stream has not been aligned yet
+        last_stamp = -math.inf
         while not self._stop.is_set():
-            chunk = port.read(port.in_waiting or 1)
+            # Whatever arrives within the port's 5 ms timeout, in one call: pyserial's socket://
+            # reports in_waiting as 0 or 1, and a read per byte costs more CPU than the data.
+            chunk = port.read(4096)
             now = self.clock()
             if not chunk:
                 if now - last_data > self.timeout_s:
@@ -249,7 +252,10 @@ class RPLidarReader(DeviceReader[LidarScan]):
                         self._count(resyncs=1)
                     continue
                 in_resync = False
-                t_end = now - (len(buffer) - offset - size) / BYTES_PER_SECOND
+                # Back-dated by the bytes behind it, never before the frame before it (a
+                # socket delivers bursts faster than the baud rate).
+                t_end = max(now - (len(buffer) - offset - size) / BYTES_PER_SECOND, last_stamp)
+                last_stamp = t_end
                 if express:
                     capsule = p.ExpressCapsule.decode(buffer, offset)
                     if capsule.new_scan:

@@ -1,0 +1,384 @@
+"""The live service (imperative shell): readers -> pipeline -> sinks, and offline replay.
+
+Threads and queues: every reader has its own thread and bounded queue (newest kept);
+the estimator runs in the calling thread and hands results to two sink threads, the raw
+recorder and Rerun, each behind a bounded queue. A slow viewer or disk drops sink
+messages (counted, shown in the summary), never stalls acquisition or estimation.
+
+``--sim``: the same code against the emulators of ``hilloc.devices`` (three RPLidar
+A1M8 on socket:// URLs, one Motive on UDP) watching one shared ``Scene``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
+from hilloc.devices.frames import LidarScan, MocapFrame
+from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
+from hilloc.devices.natnet.reader import NatNetReader
+from hilloc.devices.rplidar.emulator import RPLidarEmulator
+from hilloc.devices.rplidar.reader import RPLidarReader
+from hilloc.live.pipeline import LabPipeline, StepResult, containment
+from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, RecordingWriter, read_recording
+from hilloc.perception.bar_detector import DetectorConfig
+from hilloc.simulation.scene import Scene
+from hilloc.simulation.world import Pose2D
+
+#: Per-sample noise of the emulated lidars: an A1's order of magnitude, not the paper's
+#: detection-level bounds (which the calibration file carries for the estimator).
+SIM_BEARING_NOISE_RAD = math.radians(1.0)
+SIM_RANGE_NOISE_M = 0.02
+
+
+@dataclass
+class Summary:
+    """What a run did, printed at the end and returned for tests."""
+
+    steps: int = 0
+    checked: int = 0
+    marker_contained: int = 0
+    body_contained: int = 0
+    reinitializations: int = 0
+    late_updates: int = 0
+    too_late: int = 0
+    sink_drops: dict[str, int] = field(default_factory=dict)
+    latencies_s: list[float] = field(default_factory=list)
+    reader_errors: dict[str, str | None] = field(default_factory=dict)
+    rrd_path: Path | None = None
+    log_path: Path | None = None
+
+    def lines(self) -> list[str]:
+        lat = np.array(self.latencies_s) * 1000 if self.latencies_s else np.array([math.nan])
+        return [
+            f"steps {self.steps}; checked against OptiTrack {self.checked}: marker inside {self.marker_contained}, "
+            f"robot disk inside {self.body_contained}",
+            f"empty-set re-initialisations {self.reinitializations}; late detections folded in {self.late_updates}, "
+            f"too late {self.too_late}; sink drops {self.sink_drops}",
+            f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
+            f"p99 {np.percentile(lat, 99):.1f} ms",
+            f"recording {self.rrd_path}; raw log {self.log_path}",
+        ]
+
+
+class _Worker:
+    """A sink behind a bounded queue in its own thread; drops (and counts) when full."""
+
+    def __init__(self, name: str, handle, size: int) -> None:
+        self.queue: queue.Queue = queue.Queue(maxsize=size)
+        self.handle = handle
+        self.dropped = 0
+        self.error: str | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def put(self, item) -> None:
+        try:
+            self.queue.put_nowait(item)
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            try:
+                self.handle(*item)
+            except Exception as e:  # noqa: BLE001 - a sink failure is reported, never fatal
+                self.error = f"{type(e).__name__}: {e}"
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        self.queue.put(None)
+        self._thread.join(timeout=timeout_s)
+
+
+class Truth:
+    """OptiTrack poses of one rigid body, interpolated to a time (None outside the data)."""
+
+    def __init__(self, body: str, max_gap_s: float = 0.1) -> None:
+        self.body = body
+        self.max_gap_s = max_gap_s
+        self.times: list[float] = []
+        self.xy: list[tuple[float, float]] = []
+
+    def add(self, frame: MocapFrame) -> None:
+        pose = frame.body(self.body)
+        if pose is None or not pose.tracking_valid or (self.times and frame.t_received_s <= self.times[-1]):
+            return
+        self.times.append(frame.t_received_s)
+        self.xy.append((pose.x_m, pose.y_m))
+
+    def at(self, t: float) -> tuple[float, float] | None:
+        k = bisect.bisect_left(self.times, t)
+        if k == 0 or k == len(self.times):
+            return None
+        t0, t1 = self.times[k - 1], self.times[k]
+        if t1 - t0 > self.max_gap_s:
+            return None
+        w = (t - t0) / (t1 - t0)
+        (x0, y0), (x1, y1) = self.xy[k - 1], self.xy[k]
+        return (x0 + w * (x1 - x0), y0 + w * (y1 - y0))
+
+
+def step_message(result: StepResult) -> dict:
+    """A step as the raw log keeps it, for replay to compare with (exact floats)."""
+    return {
+        "step": result.step, "lidar_id": result.lidar_id, "time_s": result.time_s, "ok": result.status.ok,
+        "emptied": result.status.emptied, "cause": result.status.cause, "late_by_s": result.late_by_s,
+        "reinitialized": result.reinitialized, "marker_set": [list(p) for p in result.state.markers[0].points],
+    }  # fmt: skip
+
+
+class Session:
+    """Pipeline + truth + sinks, fed frame by frame (live or replay)."""
+
+    def __init__(
+        self,
+        hardware: Hardware,
+        calibration: Calibration,
+        rrd_path: Path,
+        session: str,
+        recorder: RecordingWriter | None,
+        viewer: str | None,
+        detector: DetectorConfig | None,
+    ) -> None:
+        from hilloc.live.rerun_sink import RerunSink  # rerun is heavy: imported where used
+
+        self.hardware = hardware
+        self.pipeline = LabPipeline(hardware, calibration, detector)
+        self.truth = Truth(hardware.natnet.robot_body)
+        self.summary = Summary(rrd_path=rrd_path, log_path=recorder.path if recorder else None)
+        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer)
+        self.viewer_worker = _Worker("rerun-sink", self._log, 512)
+        self.recorder = recorder
+        self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
+        self.steps: list[dict] = []
+
+    def _record(self, kind: str, payload) -> None:
+        getattr(self.recorder, kind)(*payload)
+
+    def _log(self, kind: str, payload) -> None:
+        if kind == "scan":
+            self.rerun.scan(payload)
+        elif kind == "step":
+            result, check, truth_xy, arrived = payload
+            latency = None if arrived is None else time.monotonic() - arrived
+            self.rerun.step(result, check, truth_xy, latency)
+            if latency is not None:
+                self.summary.latencies_s.append(latency)
+        elif kind == "health":
+            self.rerun.health(*payload)
+
+    def mocap(self, frame: MocapFrame) -> None:
+        if self.recorder_worker:
+            self.recorder_worker.put(("mocap", (frame,)))
+        self.truth.add(frame)
+
+    def scan(self, scan: LidarScan, arrived: float | None) -> StepResult | None:
+        if self.recorder_worker:
+            self.recorder_worker.put(("scan", (scan,)))
+        self.viewer_worker.put(("scan", scan))
+        result = self.pipeline.process(scan)
+        if result is not None:
+            self._step(result, arrived)
+        return result
+
+    def detections(self, lidar_id: str, time_s: float, detections) -> StepResult | None:
+        result = self.pipeline.fold(lidar_id, detections)
+        if result is not None:
+            self._step(result, None)
+        return result
+
+    def _step(self, result: StepResult, arrived: float | None) -> None:
+        message = step_message(result)
+        self.steps.append(message)
+        if self.recorder_worker:
+            self.recorder_worker.put(("step", (message, result.time_s)))
+        truth_xy = self.truth.at(result.time_s)
+        check = containment(result.state, truth_xy, self.hardware.robot_radius_m) if truth_xy else None
+        s = self.summary
+        s.steps += 1
+        if check:
+            s.checked += 1
+            s.marker_contained += check.marker_inside
+            s.body_contained += check.body_inside
+        self.viewer_worker.put(("step", (result, check, truth_xy, arrived)))
+
+    def close(self) -> Summary:
+        s = self.summary
+        s.reinitializations = self.pipeline.reinitializations
+        s.late_updates = self.pipeline.late_updates
+        s.too_late = self.pipeline.too_late
+        for worker in (self.viewer_worker, self.recorder_worker):
+            if worker:
+                worker.close()
+        self.rerun.close()
+        if self.recorder:
+            self.recorder.close()
+        s.sink_drops = {"rerun": self.viewer_worker.dropped}
+        if self.recorder_worker:
+            s.sink_drops["recorder"] = self.recorder_worker.dropped
+        return s
+
+
+def run_live(
+    hardware: Hardware,
+    calibration: Calibration,
+    hardware_text: str,
+    calibration_text: str,
+    recordings: Path,
+    duration_s: float | None,
+    session: str | None = None,
+    viewer: str | None = None,
+    sim: bool = False,
+    unplug: tuple[str, float, float] | None = None,
+    out=None,
+) -> Summary:
+    """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
+    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
+    session = session or time.strftime("session-%Y%m%d-%H%M%S")
+    emulators: list = []
+    detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m)
+    if sim:
+        hardware, emulators = _start_emulators(hardware, calibration)
+        detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
+                                  range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
+    recorder = RecordingWriter(recordings / f"{session}.mcap")
+    recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
+    live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
+    lidars = [
+        RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
+        for h in hardware.lidars
+    ]
+    natnet = NatNetReader(
+        (hardware.natnet.server, hardware.natnet.command_port), (hardware.natnet.robot_body,),
+        up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
+        multicast_group=hardware.natnet.multicast_group,
+    ).start()  # fmt: skip
+    start = time.monotonic()
+    unplugged = False
+    last_health = start
+    try:
+        while duration_s is None or time.monotonic() - start < duration_s:
+            busy = False
+            while True:
+                try:
+                    live.mocap(natnet.frames.get_nowait())
+                    busy = True
+                except queue.Empty:
+                    break
+            for reader in lidars:
+                try:
+                    scan = reader.frames.get_nowait()
+                except queue.Empty:
+                    continue
+                busy = True
+                live.scan(scan, arrived=scan.t_end_s)
+            now = time.monotonic()
+            if unplug and not unplugged and now - start >= unplug[1]:
+                emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
+                unplugged = True
+            if now - last_health >= 0.5:
+                last_health = now
+                counters = {f"{r.lidar_id}_connected": float(r.health().connected) for r in lidars}
+                counters.update({f"{r.lidar_id}_scans": float(r.health().scans) for r in lidars})
+                counters["optitrack_frames"] = float(natnet.health().frames)
+                counters["rerun_drops"] = float(live.viewer_worker.dropped)
+                if live.recorder_worker:
+                    counters["recorder_drops"] = float(live.recorder_worker.dropped)
+                live.viewer_worker.put(("health", (now, counters)))
+            if not busy:
+                time.sleep(0.002)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for reader in [*lidars, natnet]:
+            reader.stop()
+        for emulator in emulators:
+            emulator.close()
+        summary = live.close()
+        summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
+        summary.reader_errors["natnet"] = natnet.health().last_error
+    if out:
+        for line in summary.lines():
+            out.write(line + "\n")
+    return summary
+
+
+def _start_emulators(hardware: Hardware, calibration: Calibration) -> tuple[Hardware, list]:
+    """Emulators for every configured device, at the calibrated poses; the hardware with
+    their addresses in place of the lab's."""
+    scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
+    emulators = []
+    lidars = []
+    for k, h in enumerate(hardware.lidars):
+        c = calibration.lidar(h.lidar_id)
+        serial = bytes([k + 1]) * 16
+        emulator = RPLidarEmulator(scene, Pose2D(c.x_m, c.y_m, c.heading_rad), serial, SIM_BEARING_NOISE_RAD,
+                                   SIM_RANGE_NOISE_M, seed=k)  # fmt: skip
+        url = emulator.start()
+        emulators.append(emulator)
+        lidars.append(replace(h, port=url, serial=serial.hex().upper()))
+    mocap = NatNetEmulator(scene, (EmulatedBody(hardware.natnet.robot_body, 1),), up_axis=hardware.natnet.up_axis)
+    address, port = mocap.start()
+    emulators.append(mocap)
+    natnet = replace(
+        hardware.natnet, server=address, command_port=port, multicast_group=None, local_address="127.0.0.1"
+    )
+    return replace(hardware, lidars=tuple(lidars), natnet=natnet), emulators
+
+
+def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
+           out=None) -> tuple[Summary, list[dict], list[dict], ReadReport]:  # fmt: skip
+    """Run the estimator offline over a raw log as fast as it goes; returns the summary, the
+    steps computed now, the steps the log recorded (if any) and the read report."""
+    report = ReadReport()
+    messages = read_recording(log, report)
+    first = next(messages, None)
+    if first is None or first.topic != CONFIG_TOPIC:
+        raise ValueError(f"{log}: no config record at its start; not a hilloc raw log")
+    config = first.payload
+    hardware = (
+        load_hardware(hardware_path) if hardware_path else load_hardware(f"{log}#hardware", config["hardware_toml"])
+    )
+    calibration = (
+        load_calibration(calibration_path, hardware)
+        if calibration_path
+        else load_calibration(f"{log}#calibration", hardware, config["calibration_toml"])
+    )
+    detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m)
+    if config.get("sim"):
+        detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
+                                  range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
+    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", None, None, detector)
+    recorded: list[dict] = []
+    count = 0
+    for message in messages:
+        count += 1
+        if message.topic == MOCAP_TOPIC:
+            session.mocap(message.payload)
+        elif message.topic.endswith("/scan"):
+            session.scan(message.payload, None)
+        elif message.topic.endswith("/detections"):
+            session.detections(*message.payload)
+        elif message.topic == "/estimate/step":
+            recorded.append(message.payload)
+        if out and count % 500 == 0:
+            out.write(f"\rreplayed {count} messages, {session.summary.steps} steps")
+    summary = session.close()
+    if out:
+        out.write(f"\rreplayed {count} messages, {summary.steps} steps\n")
+        for line in summary.lines():
+            out.write(line + "\n")
+        if report.error:
+            out.write(f"warning: {report.error} ({report.unreadable_bytes} bytes unread)\n")
+    return summary, session.steps, recorded, report

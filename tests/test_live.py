@@ -1,0 +1,127 @@
+"""`hilloc live --sim` end to end: real readers and protocols against the emulated lab,
+Rerun recording read back, raw log replayed to the same sets; and a lidar unplugged mid-run."""
+
+import subprocess
+import warnings
+from pathlib import Path
+
+import pytest
+
+from hilloc.cli import main
+from hilloc.live.recording import ReadReport, read_recording
+from hilloc.live.service import replay
+
+rerun_chunk = pytest.importorskip("rerun.chunk")
+
+ENTITIES = {
+    "/world/field",
+    "/world/lidars/lidar1",
+    "/world/lidars/lidar1/uncertainty",
+    "/world/lidars/lidar1/scan",
+    "/world/lidars/lidar1/detections",
+    "/world/robot/marker_set",
+    "/world/robot/body_set",
+    "/world/robot/truth",
+    "/world/robot/truth/trail",
+    "/plots/containment/marker",
+    "/plots/containment/body",
+    "/plots/area/marker_set",
+    "/plots/boundary_distance",
+    "/plots/latency/step",
+    "/plots/health/lidar1_connected",
+}
+
+
+def entities(rrd: Path) -> set[str]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return {c.entity_path for c in rerun_chunk.RrdReader(rrd).stream()}
+
+
+@pytest.fixture(scope="module")
+def sim_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("recordings")
+    code = main(["live", "--sim", "--duration", "20", "--viewer", "none", "--recordings", str(out), "--session", "sim"])
+    return code, out
+
+
+def test_live_sim_contains_the_truth_at_every_step(sim_run):
+    code, out = sim_run
+    assert code == 0  # non-zero if any checked step failed containment
+    report = ReadReport()
+    steps = [m.payload for m in read_recording(out / "sim.mcap", report) if m.topic == "/estimate/step"]
+    assert report.error is None and len(steps) > 150
+    assert all(s["ok"] for s in steps)
+
+
+def test_the_recording_verifies_and_holds_the_entities(sim_run):
+    _, out = sim_run
+    rrd = out / "sim.rrd"
+    result = subprocess.run(["rerun", "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert entities(rrd) >= ENTITIES
+
+
+def test_the_raw_log_replays_to_the_same_sets_bit_for_bit(sim_run, tmp_path):
+    _, out = sim_run
+    summary, computed, recorded, report = replay(out / "sim.mcap", tmp_path / "replay.rrd")
+    assert report.error is None
+    assert computed == recorded  # floats compared exactly
+    assert summary.checked > 150 and summary.marker_contained == summary.checked
+    assert {"/world/robot/marker_set", "/plots/containment/marker"} <= entities(tmp_path / "replay.rrd")
+
+
+def test_a_log_cut_short_loses_only_its_tail(sim_run, tmp_path):
+    _, out = sim_run
+    data = (out / "sim.mcap").read_bytes()
+    cut = tmp_path / "killed.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])  # the recorder killed two thirds in
+    report = ReadReport()
+    messages = list(read_recording(cut, report))
+    assert len(messages) > 100 and report.error is not None and "stopped at byte" in report.error
+    _, computed, recorded, _ = replay(cut, tmp_path / "killed.rrd")
+    assert computed[: len(recorded)] == recorded
+
+
+def test_one_lidar_unplugged_for_3_s(tmp_path, capsys):
+    args = ["live", "--sim", "--duration", "14", "--viewer", "none", "--recordings", str(tmp_path)]
+    code = main([*args, "--session", "fault", "--sim-unplug", "lidar2:5:3"])
+    assert code == 0
+    assert "marker inside" in capsys.readouterr().out
+    messages = list(read_recording(tmp_path / "fault.mcap"))
+    t0 = messages[0].publish_time_s  # the config record: written as the service starts
+    by_lidar = {}
+    for m in messages:
+        if m.topic == "/estimate/step":
+            by_lidar.setdefault(m.payload["lidar_id"], []).append(m.payload["time_s"])
+    outage = [t - t0 for t in by_lidar["lidar2"] if 5.5 < t - t0 < 7.5]
+    others = [t - t0 for lid in ("lidar1", "lidar3") for t in by_lidar[lid] if 5.5 < t - t0 < 7.5]
+    assert not outage and others  # the others kept estimating while lidar2 was out
+    assert any(t - t0 > 9.0 for t in by_lidar["lidar2"])  # and lidar2 came back
+
+
+def test_a_detection_only_log_replays(tmp_path):
+    """Bearings and ranges from another tool, no scans: replay folds them in."""
+    import math
+
+    from hilloc.live.recording import RecordingWriter
+    from hilloc.perception.bar_detector import BarDetection
+    from hilloc.simulation import lab
+
+    hardware, calibration = Path("hardware/lab.toml"), Path("calibration/lab.toml")
+    writer = RecordingWriter(tmp_path / "detections.mcap")
+    writer.config(hardware.read_text(), calibration.read_text(), {"session": "exported", "sim": False})
+    truth = (0.15, -0.65)
+    for k in range(30):
+        i, t = k % 3, 100.0 + 0.1 * k
+        pose = lab.LIDAR_POSES[i]
+        bearing = math.atan2(truth[1] - pose.y, truth[0] - pose.x) - pose.heading
+        distance = math.hypot(truth[0] - pose.x, truth[1] - pose.y)
+        writer.detections(f"lidar{i + 1}", t, [BarDetection(f"lidar{i + 1}", bearing, distance, t, 1)])
+    writer.close()
+    summary, computed, recorded, report = replay(tmp_path / "detections.mcap", tmp_path / "d.rrd")
+    assert report.error is None and recorded == [] and len(computed) == 30 and all(s["ok"] for s in computed)
+    from hilloc.geometry import ConvexPolygon
+
+    final = ConvexPolygon(computed[-1]["marker_set"])
+    assert final.contains(truth) and final.area < 0.05
