@@ -125,3 +125,19 @@ def test_a_detection_only_log_replays(tmp_path):
 
     final = ConvexPolygon(computed[-1]["marker_set"])
     assert final.contains(truth) and final.area < 0.05
+
+
+def test_the_emulated_lab_runs_as_its_own_process():
+    import json
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hilloc.simulation.emulated_lab", "--seconds", "2"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    where = json.loads(proc.stdout.readline())
+    proc.stdin.close()
+    assert proc.wait(timeout=20) == 0
+    assert sorted(where["lidars"]) == ["lidar1", "lidar2", "lidar3"]
+    assert all(url.startswith("socket://127.0.0.1:") for url in where["lidars"].values())
+    assert where["natnet"][0] == "127.0.0.1"

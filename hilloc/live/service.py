@@ -242,14 +242,15 @@ def run_live(
     sim: bool = False,
     unplug: tuple[str, float, float] | None = None,
     out=None,
+    detector: DetectorConfig | None = None,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
     the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
     emulators: list = []
-    detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m)
+    detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if sim:
-        hardware, emulators = _start_emulators(hardware, calibration)
+        hardware, emulators = start_emulators(hardware, calibration)
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
     recorder = RecordingWriter(recordings / f"{session}.mcap")
@@ -314,7 +315,7 @@ def run_live(
     return summary
 
 
-def _start_emulators(hardware: Hardware, calibration: Calibration) -> tuple[Hardware, list]:
+def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5) -> tuple[Hardware, list]:
     """Emulators for every configured device, at the calibrated poses; the hardware with
     their addresses in place of the lab's."""
     scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
@@ -324,7 +325,7 @@ def _start_emulators(hardware: Hardware, calibration: Calibration) -> tuple[Hard
         c = calibration.lidar(h.lidar_id)
         serial = bytes([k + 1]) * 16
         emulator = RPLidarEmulator(scene, Pose2D(c.x_m, c.y_m, c.heading_rad), serial, SIM_BEARING_NOISE_RAD,
-                                   SIM_RANGE_NOISE_M, seed=k)  # fmt: skip
+                                   SIM_RANGE_NOISE_M, rotation_hz=rotation_hz, seed=k)  # fmt: skip
         url = emulator.start()
         emulators.append(emulator)
         lidars.append(replace(h, port=url, serial=serial.hex().upper()))
