@@ -77,7 +77,7 @@ def _live(args: argparse.Namespace) -> int:
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
-    return 0 if contained else 1
+    return 0 if contained and summary.steps > 0 else 1
 
 
 def _unplug_spec(text: str, lidars: list[str]) -> tuple[str, float, float]:

@@ -141,3 +141,14 @@ def test_the_emulated_lab_runs_as_its_own_process():
     assert sorted(where["lidars"]) == ["lidar1", "lidar2", "lidar3"]
     assert all(url.startswith("socket://127.0.0.1:") for url in where["lidars"].values())
     assert where["natnet"][0] == "127.0.0.1"
+
+
+def test_live_without_devices_says_what_is_missing(tmp_path, capsys):
+    """On a machine with no lidars and no Motive, `hilloc live` runs, estimates nothing, names
+    each device's error and exits non-zero."""
+    code = main(["live", "--duration", "1.5", "--viewer", "none", "--recordings", str(tmp_path), "--session", "none"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "steps 0" in out
+    assert "lidar1: last error: DeviceError: lidar 'lidar1': cannot open port '/dev/rplidar-1'" in out
+    assert "natnet: last error:" in out

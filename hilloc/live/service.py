@@ -66,7 +66,7 @@ class Summary:
             f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
             f"p99 {np.percentile(lat, 99):.1f} ms",
             f"recording {self.rrd_path}; raw log {self.log_path}",
-        ]
+        ] + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
 
 
 class _Worker:
