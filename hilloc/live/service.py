@@ -162,6 +162,7 @@ class Session:
         self.recorder = recorder
         self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
         self.steps: list[dict] = []
+        self.console = None  # a text stream to report empty-set events on, as they happen
 
     def _record(self, kind: str, payload) -> None:
         getattr(self.recorder, kind)(*payload)
@@ -199,6 +200,11 @@ class Session:
         return result
 
     def _step(self, result: StepResult, arrived: float | None) -> None:
+        if not result.status.ok and self.console:
+            self.console.write(
+                f"step {result.step}: {result.status.emptied} emptied by {result.status.cause}; "
+                "marker set re-initialised to the test field\n"
+            )
         message = step_message(result)
         self.steps.append(message)
         if self.recorder_worker:
@@ -256,6 +262,7 @@ def run_live(
     recorder = RecordingWriter(recordings / f"{session}.mcap")
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
     live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
+    live.console = out
     lidars = [
         RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
         for h in hardware.lidars
