@@ -112,6 +112,41 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hilloc.calibration.fit import CalibrationError
+    from hilloc.calibration.session import calibrate, check, write_report, write_toml
+    from hilloc.config import ConfigError
+
+    try:
+        if args.check:
+            if not args.calibration:
+                raise CalibrationError("--check needs --calibration FILE, the calibration to check")
+            fractions = check(Path(args.check), Path(args.calibration), out=sys.stdout)
+            return 0 if all(f == 0 for f in fractions.values()) else 1
+        if not args.logs:
+            raise CalibrationError("give one or more raw logs (recordings/<session>.mcap)")
+        for log in args.logs:
+            if not Path(log).is_file():
+                raise CalibrationError(f"{log}: no such file")
+        data, fits, v_max, jitter = calibrate([Path(p) for p in args.logs], args.trim_fraction, out=sys.stderr)
+        for f in fits:
+            pose = f"({f.x_m:.4f} m, {f.y_m:.4f} m, {math.degrees(f.heading_rad):.3f} deg)"
+            bounds = f"e_a {math.degrees(f.bearing_bound_rad):.3f} deg, e_r {f.range_bound_m:.4f} m"
+            counts = f"{f.associated} samples, {f.clutter} clutter, {f.trimmed} trimmed"
+            print(f"{f.lidar_id}: pose {pose}, {bounds}, clock offset {f.clock_offset_s:+.3f} s; {counts}")
+        print(f"v_max {v_max:.4f} m/s (OptiTrack jitter {1000 * jitter:.2f} mm)")
+        write_toml(Path(args.out), data, fits, v_max, jitter, args.trim_fraction)
+        report = Path(args.out).with_suffix(".report.rrd")
+        write_report(report, data, fits)
+        print(f"wrote {args.out} and the report {report} (open with `rerun {report}`)")
+        return 0
+    except (CalibrationError, ConfigError) as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hilloc",
@@ -179,6 +214,25 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--hardware", default=None, help="override the hardware config recorded in the log")
     rep.add_argument("--calibration", default=None, help="override the calibration recorded in the log")
     rep.set_defaults(handler=_replay)
+
+    cal = commands.add_parser(
+        "calibrate",
+        help="fit lidar poses, noise bounds, clock offsets and v_max from raw logs with OptiTrack ground truth",
+        description="Fit each lidar's pose and its own noise bounds (the largest errors of its associated "
+        "detections), its clock offset to OptiTrack and the robot's speed bound, and write a calibration "
+        "that `hilloc live` reads. Nothing is written if a check fails.",
+    )
+    cal.add_argument("logs", nargs="*", help="raw logs (.mcap) with OptiTrack frames and lidar scans or detections")
+    cal.add_argument("--out", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    cal.add_argument(
+        "--trim-fraction",
+        type=float,
+        default=0.0,
+        help="drop this fraction of the largest errors from the bounds (default 0: bounds hold on all the data)",
+    )
+    cal.add_argument("--check", metavar="LOG", default=None, help="check --calibration against a held-out log")
+    cal.add_argument("--calibration", default=None, help="with --check: the calibration to check")
+    cal.set_defaults(handler=_calibrate)
     return parser
 
 

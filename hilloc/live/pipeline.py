@@ -144,14 +144,18 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         scan = self._corrected(scan)
-        return self.fold(scan.lidar_id, detect_bars(scan, background, self.detector))
+        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)))
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
-        """Fold one lidar's detections (from a scan, or from a detection-only log) into the
-        sets; None when there are none (time advances with the next update)."""
+        """Fold one lidar's detections (times on the lidar's clock, as a detection-only log
+        holds them) into the sets; None when there are none."""
         if lidar_id not in self.lidar_index:
             raise ValueError(f"detections from unknown lidar {lidar_id!r}; configured: {sorted(self.lidar_index)}")
-        detections = tuple(detections)
+        offset = self.calibration.lidar(lidar_id).clock_offset_s
+        return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections))
+
+    def _fold(self, lidar_id: str, detections: tuple[BarDetection, ...]) -> StepResult | None:
+        """Fold detections already on the OptiTrack clock."""
         if not detections:
             return None
         t = sum(d.time_s for d in detections) / len(detections)

@@ -123,8 +123,8 @@ class RerunSink:
         self._time(scan.t_end_s)
         self.rec.log(f"world/lidars/{scan.lidar_id}/scan", rr.Points3D(points, radii=0.008, colors=[[90, 160, 255]]))
 
-    def step(self, result: StepResult, check: Containment | None, truth_xy: tuple[float, float] | None,
-             latency_s: float | None) -> None:  # fmt: skip
+    def step(self, result: StepResult, latency_s: float | None) -> None:
+        """The sets after a step, as soon as they are computed."""
         self._time(result.time_s, result.step)
         log = self.rec.log
         state = result.state
@@ -142,17 +142,21 @@ class RerunSink:
         if not result.status.ok:
             log("events/empty_set", rr.TextLog(f"{result.status.emptied}: {result.status.cause}", level="WARN"))
         log("plots/area/marker_set", rr.Scalars([state.markers[0].area]))
-        if truth_xy is not None and check is not None:
-            x, y = truth_xy
-            self._trail.append((x, y, 0.0))
-            disk = _circle(x, y, self.hardware.robot_radius_m)
-            log("world/robot/truth", rr.LineStrips3D([disk], colors=[[250, 250, 250]]))
-            log("world/robot/truth/trail", rr.LineStrips3D([np.array(self._trail)], colors=[[180, 180, 180]]))
-            log("plots/containment/marker", rr.Scalars([float(check.marker_inside)]))
-            log("plots/containment/body", rr.Scalars([float(check.body_inside)]))
-            log("plots/boundary_distance", rr.Scalars([check.boundary_distance_m]))
         if latency_s is not None:
             log("plots/latency/step", rr.Scalars([1000 * latency_s]))
+
+    def check(self, result: StepResult, check: Containment, truth_xy: tuple[float, float]) -> None:
+        """The ground truth at a step's time and the containment check (when OptiTrack has it)."""
+        self._time(result.time_s, result.step)
+        log = self.rec.log
+        x, y = truth_xy
+        self._trail.append((x, y, 0.0))
+        disk = _circle(x, y, self.hardware.robot_radius_m)
+        log("world/robot/truth", rr.LineStrips3D([disk], colors=[[250, 250, 250]]))
+        log("world/robot/truth/trail", rr.LineStrips3D([np.array(self._trail)], colors=[[180, 180, 180]]))
+        log("plots/containment/marker", rr.Scalars([float(check.marker_inside)]))
+        log("plots/containment/body", rr.Scalars([float(check.body_inside)]))
+        log("plots/boundary_distance", rr.Scalars([check.boundary_distance_m]))
 
     def health(self, time_s: float, counters: dict[str, float]) -> None:
         self._time(time_s)

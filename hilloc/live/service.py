@@ -16,6 +16,7 @@ import math
 import queue
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -163,6 +164,7 @@ class Session:
         self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
         self.steps: list[dict] = []
         self.console = None  # a text stream to report empty-set events on, as they happen
+        self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
 
     def _record(self, kind: str, payload) -> None:
         getattr(self.recorder, kind)(*payload)
@@ -171,11 +173,13 @@ class Session:
         if kind == "scan":
             self.rerun.scan(payload)
         elif kind == "step":
-            result, check, truth_xy, arrived = payload
+            result, arrived = payload
             latency = None if arrived is None else time.monotonic() - arrived
-            self.rerun.step(result, check, truth_xy, latency)
+            self.rerun.step(result, latency)
             if latency is not None:
                 self.summary.latencies_s.append(latency)
+        elif kind == "check":
+            self.rerun.check(*payload)
         elif kind == "health":
             self.rerun.health(*payload)
 
@@ -183,6 +187,21 @@ class Session:
         if self.recorder_worker:
             self.recorder_worker.put(("mocap", (frame,)))
         self.truth.add(frame)
+        self._resolve_checks()
+
+    def _resolve_checks(self) -> None:
+        """Check the steps whose time the ground truth now covers (it may arrive after them)."""
+        while self._pending and self.truth.times and self._pending[0].time_s <= self.truth.times[-1]:
+            result = self._pending.popleft()
+            truth_xy = self.truth.at(result.time_s)
+            if truth_xy is None:
+                continue
+            check = containment(result.state, truth_xy, self.hardware.robot_radius_m)
+            s = self.summary
+            s.checked += 1
+            s.marker_contained += check.marker_inside
+            s.body_contained += check.body_inside
+            self.viewer_worker.put(("check", (result, check, truth_xy)))
 
     def scan(self, scan: LidarScan, arrived: float | None) -> StepResult | None:
         if self.recorder_worker:
@@ -209,15 +228,10 @@ class Session:
         self.steps.append(message)
         if self.recorder_worker:
             self.recorder_worker.put(("step", (message, result.time_s)))
-        truth_xy = self.truth.at(result.time_s)
-        check = containment(result.state, truth_xy, self.hardware.robot_radius_m) if truth_xy else None
-        s = self.summary
-        s.steps += 1
-        if check:
-            s.checked += 1
-            s.marker_contained += check.marker_inside
-            s.body_contained += check.body_inside
-        self.viewer_worker.put(("step", (result, check, truth_xy, arrived)))
+        self.summary.steps += 1
+        self.viewer_worker.put(("step", (result, arrived)))
+        self._pending.append(result)
+        self._resolve_checks()
 
     def close(self) -> Summary:
         s = self.summary

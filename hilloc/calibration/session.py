@@ -1,0 +1,206 @@
+"""`hilloc calibrate`: raw logs in, a calibration TOML out (or a check of one against a log)."""
+
+from __future__ import annotations
+
+import datetime
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from hilloc import __version__
+from hilloc.calibration.fit import CalibrationError, LidarFit, Samples, TruthTrack, calibrate_lidar, speed_bound
+from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
+from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, read_recording
+from hilloc.perception.bar_detector import BackgroundModel, DetectorConfig, detect_bars
+
+#: Logs are put one after another on a common time axis, this far apart (s).
+_LOG_SPACING_S = 1e6
+
+
+@dataclass
+class Collected:
+    hardware: Hardware
+    calibration: Calibration
+    truth: TruthTrack
+    samples: dict[str, list[tuple[float, np.ndarray, np.ndarray]]]
+    logs: list[str]
+
+
+def collect(logs: list[Path], detector: DetectorConfig | None = None, background_scans: int = 10,
+            out: TextIO | None = None) -> Collected:  # fmt: skip
+    """Ground truth and each lidar's candidate detections from one or more raw logs."""
+    hardware = calibration = None
+    times: list[float] = []
+    xy: list[tuple[float, float]] = []
+    samples: dict[str, list] = {}
+    for k, log in enumerate(logs):
+        if out:
+            out.write(f"\r[{k + 1}/{len(logs)}] reading {log}")
+        report = ReadReport()
+        messages = read_recording(log, report)
+        first = next(messages, None)
+        if first is None or first.topic != CONFIG_TOPIC:
+            raise CalibrationError(f"{log}: no config record at its start; not a hilloc raw log")
+        log_hw = load_hardware(f"{log}#hardware", first.payload["hardware_toml"])
+        log_cal = load_calibration(f"{log}#calibration", log_hw, first.payload["calibration_toml"])
+        if hardware is None:
+            hardware, calibration = log_hw, log_cal
+            detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
+        elif [h.lidar_id for h in log_hw.lidars] != [h.lidar_id for h in hardware.lidars] or (
+            log_hw.field_polygon != hardware.field_polygon
+        ):
+            raise CalibrationError(f"{log}: from another lab than {logs[0]} (lidars or test field differ)")
+        shift = k * _LOG_SPACING_S
+        backgrounds = {h.lidar_id: BackgroundModel(detector.bins) for h in hardware.lidars}
+        had_truth = False
+        for m in messages:
+            if m.topic == MOCAP_TOPIC:
+                pose = m.payload.body(hardware.natnet.robot_body)
+                if pose is not None and pose.tracking_valid:
+                    times.append(m.payload.t_received_s + shift)
+                    xy.append((pose.x_m, pose.y_m))
+                    had_truth = True
+            elif m.topic.endswith("/scan"):
+                scan = m.payload
+                bg = backgrounds[scan.lidar_id]
+                if bg.scans_learned < background_scans:
+                    bg.learn(scan)
+                    continue
+                found = detect_bars(scan, bg, detector)
+                if found:
+                    _add(samples, scan.lidar_id, found, shift)
+            elif m.topic.endswith("/detections"):
+                lidar_id, _, found = m.payload
+                if found:
+                    _add(samples, lidar_id, found, shift)
+        if not had_truth:
+            raise CalibrationError(
+                f"{log}: no OptiTrack frames of rigid body {hardware.natnet.robot_body!r}: "
+                "calibration needs ground truth"
+            )
+    if out:
+        out.write("\n")
+    order = np.argsort(times, kind="stable")
+    track = TruthTrack(np.asarray(times)[order], np.asarray(xy)[order])
+    return Collected(hardware, calibration, track, samples, [str(p) for p in logs])
+
+
+def _add(samples, lidar_id, detections, shift) -> None:
+    t = float(np.mean([d.time_s for d in detections])) + shift
+    samples.setdefault(lidar_id, []).append(
+        (t, np.array([d.bearing_rad for d in detections]), np.array([d.range_m for d in detections]))
+    )
+
+
+def calibrate(logs: list[Path], trim_fraction: float = 0.0, min_samples: int = 50,
+              out: TextIO | None = None) -> tuple[Collected, list[LidarFit], float, float]:  # fmt: skip
+    data = collect(logs, out=out)
+    fits = []
+    for h in data.hardware.lidars:
+        guess = data.calibration.lidar(h.lidar_id)
+        if h.lidar_id not in data.samples:
+            raise CalibrationError(f"{h.lidar_id}: no detections in {', '.join(data.logs)}")
+        fit = calibrate_lidar(Samples(h.lidar_id, data.samples[h.lidar_id]), data.truth,
+                              (guess.x_m, guess.y_m, guess.heading_rad), min_samples=min_samples,
+                              trim_fraction=trim_fraction)  # fmt: skip
+        fits.append(fit)
+    v_max, jitter = speed_bound(data.truth)
+    return data, fits, v_max, jitter
+
+
+def write_toml(path: Path, data: Collected, fits: list[LidarFit], v_max: float, jitter: float,
+               trim_fraction: float) -> None:  # fmt: skip
+    lines = [
+        "# Written by `hilloc calibrate`. Units: metres, degrees, seconds.",
+        "",
+        "[provenance]",
+        'source = "hilloc calibrate: least-squares poses, bounds = maximum errors of the associated detections"',
+        "recordings = [" + ", ".join(f'"{log}"' for log in data.logs) + "]",
+        f'date = "{datetime.date.today().isoformat()}"',
+        f'hilloc_version = "{__version__}"',
+        f"trim_fraction = {trim_fraction!r}",
+        f"samples = {{ {', '.join(f'{f.lidar_id} = {f.associated}' for f in fits)} }}",
+        f"clutter = {{ {', '.join(f'{f.lidar_id} = {f.clutter}' for f in fits)} }}",
+        f"trimmed = {{ {', '.join(f'{f.lidar_id} = {f.trimmed}' for f in fits)} }}",
+        f"optitrack_jitter_m = {jitter!r}",
+        "",
+        "[robot]",
+        f"max_speed_mps = {v_max!r}",
+    ]
+    for f in fits:
+        lines += [
+            "",
+            "[[lidars]]",
+            f'id = "{f.lidar_id}"',
+            f"x_m = {f.x_m!r}",
+            f"y_m = {f.y_m!r}",
+            f"heading_deg = {math.degrees(f.heading_rad)!r}",
+            f"position_uncertainty_m = {f.position_uncertainty_m!r}",
+            f"heading_uncertainty_deg = {math.degrees(f.heading_uncertainty_rad)!r}",
+            f"bearing_bound_deg = {math.degrees(f.bearing_bound_rad)!r}",
+            f"range_bound_m = {f.range_bound_m!r}",
+            f"clock_offset_s = {f.clock_offset_s!r}",
+        ]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    load_calibration(path, data.hardware)  # what was written reads back
+
+
+def check(log: Path, calibration_path: Path, out: TextIO | None = None) -> dict[str, float]:
+    """The fraction of associated detections outside the calibration's bounds, per lidar."""
+    data = collect([log])
+    calibration = load_calibration(calibration_path, data.hardware)
+    fractions = {}
+    for h in data.hardware.lidars:
+        c = calibration.lidar(h.lidar_id)
+        scans = data.samples.get(h.lidar_id, [])
+        times = np.array([t for t, _, _ in scans])
+        truth = data.truth.at(times - c.clock_offset_s)
+        outside = total = 0
+        for (_, bearings, ranges), p in zip(scans, truth, strict=True):
+            if not np.all(np.isfinite(p)):
+                continue
+            b = math.atan2(p[1] - c.y_m, p[0] - c.x_m) - c.heading_rad
+            r = math.hypot(p[0] - c.x_m, p[1] - c.y_m)
+            eb = np.abs((bearings - b + np.pi) % (2 * np.pi) - np.pi)
+            er = np.abs(ranges - r)
+            k = int(np.argmin(eb / max(c.bearing_bound_rad, 1e-9) + er / max(c.range_bound_m, 1e-9)))
+            if eb[k] > 3 * c.bearing_bound_rad or er[k] > 3 * c.range_bound_m:
+                continue  # clutter, not the bar
+            total += 1
+            outside += bool(eb[k] > c.bearing_bound_rad or er[k] > c.range_bound_m)
+        fractions[h.lidar_id] = outside / total if total else math.nan
+        if out:
+            out.write(f"{h.lidar_id}: {outside}/{total} associated detections outside the bounds "
+                      f"({100 * fractions[h.lidar_id]:.1f} %)\n")  # fmt: skip
+    return fractions
+
+
+def write_report(path: Path, data: Collected, fits: list[LidarFit]) -> None:
+    """A Rerun recording of the calibration: per-lidar error histograms, residuals against
+    range and bearing, the fitted lidar poses and the robot's track on the map."""
+    import rerun as rr
+
+    rec = rr.RecordingStream("hilloc-calibration", recording_id=path.stem)
+    rec.set_sinks(rr.FileSink(str(path)))
+    track = data.truth.xy
+    rec.log("map/truth_track", rr.LineStrips3D([np.column_stack((track, np.zeros(len(track))))]), static=True)
+    for f in fits:
+        tip = [0.25 * math.cos(f.heading_rad), 0.25 * math.sin(f.heading_rad), 0.0]
+        rec.log(f"map/lidars/{f.lidar_id}", rr.Arrows3D(origins=[[f.x_m, f.y_m, 0.0]], vectors=[tip],
+                                                        labels=[f.lidar_id]), static=True)  # fmt: skip
+        for name, values, unit in (("bearing", np.degrees(f.bearing_residuals), "deg"),
+                                   ("range", 1000 * f.range_residuals, "mm")):  # fmt: skip
+            counts, edges = np.histogram(values, bins=30)
+            rec.log(f"errors/{f.lidar_id}/{name}_histogram_{unit}", rr.BarChart(counts), static=True)
+            note = f"30 bins from {edges[0]:.3f} to {edges[-1]:.3f} {unit}"
+            rec.log(f"errors/{f.lidar_id}/{name}_bins", rr.TextDocument(note), static=True)
+        range_plot = np.column_stack((f.true_ranges_m, 1000 * f.range_residuals))
+        rec.log(f"residuals/{f.lidar_id}/range_mm_vs_range_m", rr.Points2D(range_plot), static=True)
+        bearing_plot = np.column_stack((np.degrees(f.true_bearings_rad), np.degrees(f.bearing_residuals)))
+        rec.log(f"residuals/{f.lidar_id}/bearing_deg_vs_bearing_deg", rr.Points2D(bearing_plot), static=True)
+    rec.flush(timeout_sec=30.0)
+    rec.disconnect()
