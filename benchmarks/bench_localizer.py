@@ -22,7 +22,7 @@ import numpy as np
 
 from hilloc.estimators import LocalizerConfig
 from hilloc.simulation import lab
-from hilloc.simulation.vehicle import VehicleScenario, car_geometry
+from hilloc.simulation.vehicle import VehicleScenario, car_geometry, parking_lot_cameras
 from hilloc.simulation.world import Pose2D, detect, omni_walk
 
 
@@ -41,21 +41,6 @@ def lab_times(steps: int, config: LocalizerConfig | None = None) -> np.ndarray:
         times.append(time.perf_counter() - t0)
         assert status.ok and loc.state.markers[0].contains(path[k])
     return np.array(times[10:])
-
-
-def parking_lot_cameras() -> tuple[Pose2D, ...]:
-    """21 cameras around a 50 m x 30 m lot, on its edges, looking inward."""
-    poses = []
-    for k in range(7):
-        x = -21 + 7 * k
-        poses.append(Pose2D(x, -15.0, math.pi / 2))
-        poses.append(Pose2D(x, 15.0, -math.pi / 2))
-    for k in range(4):
-        y = -9 + 6 * k
-        poses.append(Pose2D(-25.0, y, 0.0))
-        poses.append(Pose2D(25.0, y, math.pi))
-    poses.append(Pose2D(0.0, 0.0, math.pi / 2))  # a pillar camera in the middle
-    return tuple(poses[:21])
 
 
 def valet_times(steps: int) -> tuple[np.ndarray, float]:

@@ -147,6 +147,17 @@ def _calibrate(args: argparse.Namespace) -> int:
         return 2
 
 
+def _valet(args: argparse.Namespace) -> int:
+    from hilloc.evaluation.valet import run_valet, summarize
+
+    steps = run_valet(args.steps, args.seed, args.particles, rrd_path=args.rrd)
+    for line in summarize(steps):
+        print(line)
+    if args.rrd:
+        print(f"recorded {args.rrd} (open with `rerun {args.rrd}`)")
+    return 0 if all(s.set_method.body_contained and s.set_method.heading_contained for s in steps) else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hilloc",
@@ -233,6 +244,19 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--check", metavar="LOG", default=None, help="check --calibration against a held-out log")
     cal.add_argument("--calibration", default=None, help="with --check: the calibration to check")
     cal.set_defaults(handler=_calibrate)
+
+    valet = commands.add_parser(
+        "valet",
+        help="the paper's automated-valet simulation: set method vs FastSLAM, one seeded run",
+        description="Li et al. 2023, Sec. 6.1-6.2: 21 cameras, a car with 4 identical markers, latent "
+        "correspondence; both methods on the same measurements. Prints containment of body and heading and the "
+        "metrics m1, m2 per method.",
+    )
+    valet.add_argument("--steps", type=_positive_int, default=60, help="default: 60 (dt = 0.5 s)")
+    valet.add_argument("--seed", type=int, default=0)
+    valet.add_argument("--particles", type=_positive_int, default=100, help="FastSLAM particles (default: 100)")
+    valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
+    valet.set_defaults(handler=_valet)
     return parser
 
 

@@ -125,3 +125,18 @@ def car_geometry(length_m: float = 4.0, width_m: float = 1.8, rear_overhang_m: f
     """Four markers at the corners of a car's body, offsets from the rear-axle centre."""
     back, front, half = -rear_overhang_m, length_m - rear_overhang_m, width_m / 2
     return RobotGeometry(((front, half), (back, half), (back, -half), (front, -half)))
+
+
+def parking_lot_cameras() -> tuple[Pose2D, ...]:
+    """21 cameras around a 50 m x 30 m lot, on its edges, looking inward."""
+    poses = []
+    for k in range(7):
+        x = -21 + 7 * k
+        poses.append(Pose2D(x, -15.0, math.pi / 2))
+        poses.append(Pose2D(x, 15.0, -math.pi / 2))
+    for k in range(4):
+        y = -9 + 6 * k
+        poses.append(Pose2D(-25.0, y, 0.0))
+        poses.append(Pose2D(25.0, y, math.pi))
+    poses.append(Pose2D(0.0, 0.0, math.pi / 2))  # a pillar camera in the middle
+    return tuple(poses[:21])
