@@ -52,3 +52,24 @@ def test_cli_and_its_recording(capsys, tmp_path):
         "/world/fastslam/hull",
         "/world/cameras/position_sets",
     } <= entities
+
+
+SWEEP_EXTREMES = [
+    {"bearing_bound_rad": math.radians(0.5)},
+    {"bearing_bound_rad": math.radians(4.0)},
+    {"range_bound_m": 0.05},
+    {"range_bound_m": 0.4},
+    {"marker_half_width_m": 0.25},
+    {"marker_half_width_m": 1.5},
+    {"speed_bound_mps": 0.05},
+    {"speed_bound_mps": 0.4},
+    {"steering_bound_rad": math.radians(0.25)},
+    {"steering_bound_rad": math.radians(2.0)},
+    {"sensor_half_width_m": 2.5, "sensor_heading_half_width_rad": math.radians(10.0)},  # Sec. 6.4
+]
+
+
+@pytest.mark.parametrize("overrides", SWEEP_EXTREMES, ids=lambda o: ",".join(f"{k}={v:.3g}" for k, v in o.items()))
+def test_set_method_contains_at_every_sweep_extreme(overrides):
+    for s in run_valet(steps=15, seed=5, particles=20, **overrides):
+        assert s.set_method.body_contained and s.set_method.heading_contained, (overrides, s.step)
