@@ -151,7 +151,7 @@ def _read(path: Path | str, text: str | None = None) -> tuple[str, dict[str, Any
         raise ConfigError(f"{source}: not valid TOML: {e}") from None
 
 
-def _unique_ids(source: str, items: list[_Fields]) -> list[str]:
+def _unique_ids(items: list[_Fields]) -> list[str]:
     ids = []
     for f in items:
         lidar_id = f.text("id", pattern=r"[A-Za-z0-9_\-]+", expected="an id of letters, digits, '_' or '-'")
@@ -174,7 +174,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         raise lab.fail("field", "a polygon of at least 3 [x_m, y_m] points", field)
     robot = root.table_of("robot")
     lidar_tables = root.tables("lidars")
-    ids = _unique_ids(source, lidar_tables)
+    ids = _unique_ids(lidar_tables)
     lidars = []
     for lidar_id, f in zip(ids, lidar_tables, strict=True):
         port = f.text("port", expected="a device path (/dev/rplidar-1) or a pyserial URL (socket://host:port)")
@@ -215,7 +215,7 @@ def load_calibration(path: Path | str, hardware: Hardware | None = None, text: s
     root = _Fields(source, data, "")
     robot = root.table_of("robot")
     lidar_tables = root.tables("lidars")
-    ids = _unique_ids(source, lidar_tables)
+    ids = _unique_ids(lidar_tables)
     lidars = []
     for lidar_id, f in zip(ids, lidar_tables, strict=True):
         bearing = f.number("bearing_bound_deg", "a positive angle in degrees below 90", low=0, low_open=True)

@@ -212,7 +212,7 @@ class Session:
             self._step(result, arrived)
         return result
 
-    def detections(self, lidar_id: str, time_s: float, detections) -> StepResult | None:
+    def detections(self, lidar_id: str, _time_s: float, detections) -> StepResult | None:
         result = self.pipeline.fold(lidar_id, detections)
         if result is not None:
             self._step(result, None)
