@@ -1,20 +1,24 @@
 """Convex polygons as small immutable values, every operation an outer approximation.
 
-A ``ConvexPolygon`` holds its vertices counter-clockwise (0 vertices: empty;
-1: a point; 2: a segment). The sets of the localizer have 4 to 30 vertices,
-where per-call overhead dominates: the operations here run on plain Python
-floats, which on this machine outrun both numpy on the same arrays and
-shapely/GEOS (see ``benchmarks/bench_geometry.py`` for the figures); numpy is
-used for vectorised point tests over grids.
+A ``ConvexPolygon`` holds its vertices counter-clockwise and strictly convex (0 vertices:
+empty; 1: a point; 2: a segment). The sets of the localizer have 4 to 32 vertices, where
+per-call overhead dominates: the operations run on plain Python floats (faster here than
+numpy or shapely/GEOS on the same sets, ``benchmarks/bench_geometry.py``); numpy is used
+for vectorised point tests over grids.
 
-Soundness in floating point: the constructors of curved sets (disks,
-sectors, annular sectors) and of boxes widen their result by ``GUARD``
-(1 nm, 1 nrad), three or more orders of magnitude above the rounding of the
-operations applied to them afterwards (~1e-15 m per operation at lab scale,
-and the relative tolerances below, 1e-12 of the coordinates' scale). The
-inclusion tests of ``intersection`` accept points within that tolerance,
-which can only add area. So a point inside the exact set stays inside the
-computed one.
+Soundness in floating point, with no tolerance that moves a boundary inward
+(``docs/soundness.md`` has the proofs):
+
+- convexity, hulls and the order of edge directions are decided by exact predicates
+  (``hilloc.geometry.predicates``), so the hull of a point list is exact and every
+  polygon is convex and counter-clockwise by construction;
+- intersection clips with a tolerance that keeps near-boundary vertices (outward only),
+  and every new crossing point is pushed outward until an exact test certifies it lies
+  on or outside both lines it was cut from;
+- the Minkowski sum takes each vertex sum p_i + q_j at the corners of its rounding box
+  that face outward (the exact sum is in that box), then the exact hull;
+- constructors of curved sets and boxes widen by ``GUARD`` plus a term proportional to
+  the coordinates' magnitude, which dominates the rounding of their vertices at any scale.
 """
 
 from __future__ import annotations
@@ -25,13 +29,26 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from hilloc.geometry.arc import FULL_CIRCLE, TWO_PI, Arc
+from hilloc.geometry.predicates import ORIENT_FILTER as _ORIENT_FILTER
+from hilloc.geometry.predicates import UNDERFLOW_GUARD as _UNDERFLOW_GUARD
+from hilloc.geometry.predicates import cross_sign, orient, two_sum_error_sign
 
 #: Outward widening (metres and radians) applied by constructors of curved and box sets.
 GUARD = 1e-9
-#: Relative tolerance of inclusion and intersection tests (times the coordinates' scale).
-_REL_TOL = 1e-12
+#: Relative part of the constructors' widening, times the coordinates' magnitude: 64 ulps of
+#: 1, against the ~4 ulps of rounding in ``centre + radius * cos(angle)``.
+GUARD_REL = 64 * 2.0**-53
+#: Relative tolerance of the clip (times the coordinates' scale): vertices within it of a
+#: clipping line are kept, which only adds area.
+_CLIP_REL_TOL = 1e-12
+_EPS = 2.0**-53
 
 Point = tuple[float, float]
+
+
+def guard(scale: float) -> float:
+    """The outward widening that constructors apply to a set whose coordinates reach ``scale``."""
+    return GUARD + GUARD_REL * scale
 
 
 class ConvexPolygon:
@@ -40,17 +57,23 @@ class ConvexPolygon:
     __slots__ = ("_pts", "_area", "_array", "_bounds", "_edges")
 
     def __init__(self, vertices: Iterable[Sequence[float]] | np.ndarray) -> None:
-        """Wrap vertices that are already convex and counter-clockwise (use ``hull`` otherwise)."""
+        """The convex hull of ``vertices`` (in any order; a convex CCW list comes back as given,
+        less collinear vertices). Coordinates must be finite."""
         if isinstance(vertices, np.ndarray):
             vertices = vertices.reshape(-1, 2).tolist()
-        self._pts: tuple[Point, ...] = tuple((float(x), float(y)) for x, y in vertices)
+        pts = [(float(x), float(y)) for x, y in vertices]
+        for x, y in pts:
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise ValueError(f"ConvexPolygon needs finite coordinates, got ({x}, {y})")
+        self._pts: tuple[Point, ...] = _convex_hull(pts)
         self._area: float | None = None
         self._array: np.ndarray | None = None
         self._bounds: tuple[float, float, float, float] | None = None
-        self._edges: tuple[Point, list[tuple[float, float, float]]] | None = None
+        self._edges: list[tuple] | None = None
 
     @classmethod
-    def _wrap(cls, pts: list[Point] | tuple[Point, ...]) -> ConvexPolygon:
+    def _wrap(cls, pts: Sequence[Point]) -> ConvexPolygon:
+        """Internal: vertices already strictly convex and CCW (the output of ``_convex_hull``)."""
         out = cls.__new__(cls)
         out._pts = tuple(pts)
         out._area = None
@@ -66,31 +89,33 @@ class ConvexPolygon:
 
     @classmethod
     def box(cls, xmin: float, ymin: float, xmax: float, ymax: float) -> ConvexPolygon:
-        """The axis-aligned box, widened by ``GUARD``."""
+        """The axis-aligned box, widened by ``guard`` of its coordinates (rounded outward)."""
         if not (xmin <= xmax and ymin <= ymax):
             raise ValueError(f"box needs xmin <= xmax and ymin <= ymax, got {xmin, ymin, xmax, ymax}")
-        g = GUARD
-        x0, y0, x1, y1 = float(xmin) - g, float(ymin) - g, float(xmax) + g, float(ymax) + g
+        xmin, ymin, xmax, ymax = float(xmin), float(ymin), float(xmax), float(ymax)
+        g = guard(max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)))
+        x0, y0 = _down(xmin - g), _down(ymin - g)
+        x1, y1 = _up(xmax + g), _up(ymax + g)
         return cls._wrap(((x0, y0), (x1, y0), (x1, y1), (x0, y1)))
 
     @classmethod
     def hull(cls, points: Iterable[Sequence[float]] | np.ndarray) -> ConvexPolygon:
-        """The convex hull of a point cloud (Andrew's monotone chain)."""
-        if isinstance(points, np.ndarray):
-            points = points.reshape(-1, 2).tolist()
-        return cls._wrap(_convex_hull([(float(x), float(y)) for x, y in points]))
+        """The convex hull of a point cloud (exact)."""
+        return cls(points)
 
     @classmethod
     def disk(cls, centre: Sequence[float], radius: float, n_vertices: int = 16) -> ConvexPolygon:
         """A regular polygon circumscribing the disk B2(centre, radius)."""
-        if radius < 0:
+        if not radius >= 0:
             raise ValueError(f"disk needs radius >= 0, got {radius}")
         if n_vertices < 3:
             raise ValueError(f"disk needs at least 3 vertices, got {n_vertices}")
-        r = (radius + GUARD) / math.cos(math.pi / n_vertices) * (1 + 4e-16)
         cx, cy = float(centre[0]), float(centre[1])
+        g = guard(abs(cx) + abs(cy) + radius)
+        r = (radius + g) / math.cos(math.pi / n_vertices) * (1 + 4 * _EPS)
         step = TWO_PI / n_vertices
-        return cls._wrap([(cx + r * math.cos(k * step), cy + r * math.sin(k * step)) for k in range(n_vertices)])
+        return cls._wrap(_convex_or_hull([(cx + r * math.cos(k * step), cy + r * math.sin(k * step))
+                                          for k in range(n_vertices)]))  # fmt: skip
 
     @classmethod
     def annular_sector(
@@ -107,46 +132,46 @@ class ConvexPolygon:
         an annular sector (Fig. 5 right). The outer arc is cut into pieces of at most
         ``max_step_rad``; each piece lies in the triangle of its two end points and the
         meeting point of their tangents, so those points circumscribe the arc. The inner arc
-        is replaced by its chord, which lies inside it, as the convex hull requires.
+        is replaced by its chord, which lies inside it, as the convex hull requires; past a
+        half-turn the inner arc bulges into the hull and is circumscribed too.
         """
-        if r_max < 0 or r_max < r_min:
+        if not (r_max >= 0 and r_max >= r_min):
             raise ValueError(f"annular_sector needs 0 <= r_max and r_min <= r_max, got {r_min}, {r_max}")
-        arc = angles.widen(GUARD)
+        cx, cy = float(centre[0]), float(centre[1])
+        scale = abs(cx) + abs(cy) + r_max
+        g = guard(scale)
+        # A vertex at distance r from the centre is placed to ~4 ulps of the scale: its
+        # direction to ~4 ulps * scale / r. The angular widening dominates that too.
+        arc = angles.widen(g + GUARD_REL * scale / (r_max + g))
         if arc.is_full:
             return cls.disk(centre, r_max, max(8, math.ceil(TWO_PI / max_step_rad)))
-        cx, cy = float(centre[0]), float(centre[1])
-        r_out = (r_max + GUARD) * (1 + 4e-16)
-        r_in = r_min - GUARD
+        r_out = (r_max + g) * (1 + 4 * _EPS)
+        r_in = r_min - g
         # A piece must stay well under pi for its tangents to meet on the outside.
         pieces = max(1, math.ceil(arc.width / max_step_rad), math.ceil(arc.width / (math.pi / 2)))
         step = arc.width / pieces
-        r_tan = r_out / math.cos(0.5 * step) * (1 + 4e-16)
+        r_tan = r_out / math.cos(0.5 * step) * (1 + 4 * _EPS)
         t0 = arc.start
+        t1 = t0 + arc.width
         pts: list[Point] = [(cx + r_out * math.cos(t0), cy + r_out * math.sin(t0))]
         for k in range(pieces):
             t = t0 + (k + 0.5) * step
             pts.append((cx + r_tan * math.cos(t), cy + r_tan * math.sin(t)))
-        t1 = t0 + arc.width
         pts.append((cx + r_out * math.cos(t1), cy + r_out * math.sin(t1)))
-        if arc.width <= math.pi:
-            if r_in <= 0:
-                pts.append((cx, cy))
-            else:
-                pts.append((cx + r_in * math.cos(t1), cy + r_in * math.sin(t1)))
-                pts.append((cx + r_in * math.cos(t0), cy + r_in * math.sin(t0)))
-            return cls._wrap(_drop_collinear(pts, _REL_TOL * (1.0 + abs(cx) + abs(cy) + r_tan)))
-        # Wider than a half-turn: the inner arc bulges into the hull; circumscribe it too.
         if r_in <= 0:
             pts.append((cx, cy))
+        elif arc.width <= math.pi:
+            pts.append((cx + r_in * math.cos(t1), cy + r_in * math.sin(t1)))
+            pts.append((cx + r_in * math.cos(t0), cy + r_in * math.sin(t0)))
         else:
-            r_in_tan = r_in / math.cos(0.5 * step)
+            r_in_tan = r_in / math.cos(0.5 * step) * (1 + 4 * _EPS)
             for k in range(pieces + 1):
                 t = t0 + k * step
                 pts.append((cx + r_in * math.cos(t), cy + r_in * math.sin(t)))
             for k in range(pieces):
                 t = t0 + (k + 0.5) * step
                 pts.append((cx + r_in_tan * math.cos(t), cy + r_in_tan * math.sin(t)))
-        return cls._wrap(_convex_hull(pts))
+        return cls._wrap(_convex_or_hull(pts))
 
     # ----- properties ------------------------------------------------------------------------
     @property
@@ -196,24 +221,22 @@ class ConvexPolygon:
         return self._bounds
 
     def _scale(self) -> float:
-        """An upper bound of 1 + |x| + |y| over the vertices: what rounding errors scale with."""
+        """1 + max |x| + max |y| over the vertices: what rounding errors scale with."""
         if not self._pts:
             return 1.0
         xmin, ymin, xmax, ymax = self.bounds
         return 1.0 + max(-xmin, xmax) + max(-ymin, ymax)
 
-    def _bottom_edges(self) -> tuple[Point, list[tuple[float, float, float]]]:
-        if self._edges is None:
-            self._edges = _edges_from_bottom(self._pts)
-        return self._edges
-
     # ----- predicates ------------------------------------------------------------------------
     def contains(self, point: Sequence[float], tol: float = 0.0) -> bool:
-        """Whether ``point`` lies in the polygon (or within ``tol`` metres of it)."""
-        return _contains(self._pts, float(point[0]), float(point[1]), tol)
+        """Whether ``point`` lies in the polygon (exactly; with ``tol`` > 0, within ``tol`` metres)."""
+        x, y = float(point[0]), float(point[1])
+        if tol > 0.0:
+            return _contains_within(self._pts, x, y, tol)
+        return _contains_exact(self._pts, x, y)
 
     def contains_disk(self, centre: Sequence[float], radius: float) -> bool:
-        """Whether the whole disk B2(centre, radius) lies in the polygon (exact test)."""
+        """Whether the disk B2(centre, radius) lies in the polygon (float test, for judging)."""
         pts = self._pts
         n = len(pts)
         if n < 3:
@@ -228,14 +251,14 @@ class ConvexPolygon:
         return True
 
     def contains_points(self, points: np.ndarray, tol: float = 0.0) -> np.ndarray:
-        """Vectorised ``contains`` over an (K, 2) array of points."""
+        """Vectorised float ``contains`` over an (K, 2) array of points (for grids and plots)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         v = self.vertices
         n = v.shape[0]
         if n == 0:
             return np.zeros(len(pts), dtype=bool)
         if n <= 2:
-            return np.array([_contains(self._pts, x, y, tol) for x, y in pts.tolist()], dtype=bool)
+            return np.array([_contains_within(self._pts, x, y, tol) for x, y in pts.tolist()], dtype=bool)
         edges = np.roll(v, -1, axis=0) - v
         lengths = np.hypot(edges[:, 0], edges[:, 1])
         rel = pts[:, None, :] - v[None, :, :]
@@ -244,123 +267,140 @@ class ConvexPolygon:
 
     # ----- set operations --------------------------------------------------------------------
     def intersection(self, other: ConvexPolygon) -> ConvexPolygon:
-        """P & Q by clipping P with each edge line of Q (Sutherland-Hodgman).
-
-        A vertex within the tolerance of a clipping line is kept, which can only add area.
-        """
+        """P & Q, an outer polygon: the larger clipped by each edge line of the smaller
+        (Sutherland-Hodgman), each clip outer as the module doc says."""
         p, q = self._pts, other._pts
         if not p or not q:
             return ConvexPolygon.empty()
-        tol = _REL_TOL * max(self._scale(), other._scale())
-        if len(q) <= 2 or len(p) <= 2:
-            return _intersect_degenerate(p, q, tol)
+        if len(p) == 1 or len(q) == 1:
+            point, rest = (p, q) if len(p) == 1 else (q, p)
+            inside = _contains_exact(rest, *point[0])
+            return ConvexPolygon._wrap(point) if inside else ConvexPolygon.empty()
+        if len(p) == 2 or len(q) == 2:
+            # A segment is clipped as a thin polygon around it (outer; the exact overlap of
+            # collinear segments is kept).
+            return _thicken(p).intersection(_thicken(q))
+        tol = _CLIP_REL_TOL * max(self._scale(), other._scale())
         pxmin, pymin, pxmax, pymax = self.bounds
         qxmin, qymin, qxmax, qymax = other.bounds
         if pxmin > qxmax + tol or qxmin > pxmax + tol or pymin > qymax + tol or qymin > pymax + tol:
             return ConvexPolygon.empty()
-        # The subject's bounding box: an edge line that leaves the whole box inside cannot cut.
-        bx0, by0, bx1, by1 = pxmin, pymin, pxmax, pymax
+        box = (pxmin, pymin, pxmax, pymax)
         if len(q) > len(p):
-            # Clip by the polygon with fewer edges: fewer passes.
-            p, q = q, p
-            bx0, by0, bx1, by1 = qxmin, qymin, qxmax, qymax
-        out = list(p)
+            p, q = q, p  # clip by the polygon with fewer edges: fewer passes
+            box = (qxmin, qymin, qxmax, qymax)
+        out: tuple[Point, ...] = p
         nq = len(q)
         for k in range(nq):
-            ax, ay = q[k]
-            bx, by = q[(k + 1) % nq]
-            ex, ey = bx - ax, by - ay
-            length = math.hypot(ex, ey)
-            if length == 0.0:
-                continue
-            nx, ny = -ey / length, ex / length  # inward unit normal of a CCW edge
-            # The box corner deepest on the outer side of the line.
-            cx = bx0 if nx > 0 else bx1
-            cy = by0 if ny > 0 else by1
-            if (cx - ax) * nx + (cy - ay) * ny >= -tol:
-                continue
-            dist = [(x - ax) * nx + (y - ay) * ny for x, y in out]
-            if min(dist) >= -tol:
-                continue
-            if max(dist) < -tol:
-                return ConvexPolygon.empty()
-            clipped: list[Point] = []
-            m = len(out)
-            for i in range(m):
-                d0, d1 = dist[i], dist[(i + 1) % m]
-                if d0 >= -tol:
-                    clipped.append(out[i])
-                if (d0 >= -tol) != (d1 >= -tol):
-                    # Crossing of the line at distance -tol (the tolerant boundary).
-                    t = (d0 + tol) / (d0 - d1)
-                    x0, y0 = out[i]
-                    x1, y1 = out[(i + 1) % m]
-                    clipped.append((x0 + t * (x1 - x0), y0 + t * (y1 - y0)))
-            out = clipped
+            out = _clip(out, q[k], q[(k + 1) % nq], tol, box)
             if not out:
                 return ConvexPolygon.empty()
-        return ConvexPolygon._wrap(_drop_collinear(_dedupe(out, tol), tol))
+        return ConvexPolygon._wrap(out)
 
     __and__ = intersection
 
     def minkowski(self, other: ConvexPolygon) -> ConvexPolygon:
-        """P (+) Q = {p + q}: the edges of both merged by direction (O(n + m))."""
+        """P (+) Q = {p + q}: the edges of both merged by direction (exact order), each vertex
+        sum taken at the outward corners of its rounding box, then made strictly convex."""
         p, q = self._pts, other._pts
         if not p or not q:
             return ConvexPolygon.empty()
-        p0, pe = self._bottom_edges()
-        q0, qe = other._bottom_edges()
-        x, y = p0[0] + q0[0], p0[1] + q0[1]
-        if not pe and not qe:
-            return ConvexPolygon._wrap([(x, y)])
-        tol = _REL_TOL * (self._scale() + other._scale())
-        # From the bottom vertex the edge directions of a CCW polygon increase through [0, 2pi);
-        # sorting both lists of edges by direction walks the boundary of the sum.
-        edges = sorted(pe + qe)
-        out: list[Point] = [(x, y)]
-        lx = ly = 0.0
-        for _, ex, ey in edges:
-            x, y = x + ex, y + ey
-            # An edge parallel to the previous one extends it (the vertex between would be
-            # within rounding of the line).
-            if abs(lx * ey - ly * ex) <= tol * (abs(ex) + abs(ey)) and lx * ex + ly * ey > 0:
-                out[-1] = (x, y)
-                lx, ly = lx + ex, ly + ey
-            else:
-                out.append((x, y))
-                lx, ly = ex, ey
-        out.pop()  # the walk returns to its start
-        if len(out) >= 3:
-            # The first and last edges may be parallel too.
-            (ax, ay), (bx, by), (cx, cy) = out[-1], out[0], out[1]
-            if abs((bx - ax) * (cy - by) - (by - ay) * (cx - bx)) <= tol * (abs(cx - ax) + abs(cy - ay)):
-                out.pop(0)
-        return ConvexPolygon._wrap(out)
+        pe, qe = self._edge_list(), other._edge_list()
+        np_, nq = len(pe), len(qe)
+        if not np_ and not nq:
+            return ConvexPolygon._wrap(_convex_hull(_outward_sum_corners(p[0], q[0], (0, 1, 2, 3))))
+        i = j = 0
+        pi = pe[0][3] if np_ else p[0]
+        qj = qe[0][3] if nq else q[0]
+        corners: list[Point] = []
+        # Walk the sum's boundary: each step takes the edge of least direction from P or Q
+        # (both when parallel). Vertex p_i + q_j is taken at the corners of its rounding box
+        # that face the quadrants of its outward normals (from the edge before to the edge
+        # after it); the exact vertex is in that box (TwoSum gives the rounding's sign).
+        last = pe[-1] if not nq or (np_ and _edge_before(qe[-1], pe[-1])) else qe[-1]
+        q_in = last[5]
+        while i < np_ or j < nq:
+            order = _edge_order(pe[i], qe[j]) if i < np_ and j < nq else (-1 if i < np_ else 1)
+            q_out = pe[i][5] if order <= 0 else qe[j][5]
+            ux, uy = pi
+            wx, wy = qj
+            sx, sy = ux + wx, uy + wy
+            bx, by = sx - ux, sy - uy
+            err_x = (ux - (sx - bx)) + (wx - bx)
+            err_y = (uy - (sy - by)) + (wy - by)
+            x_lo = _down(sx) if err_x < 0 else sx
+            x_hi = _up(sx) if err_x > 0 else sx
+            y_lo = _down(sy) if err_y < 0 else sy
+            y_hi = _up(sy) if err_y > 0 else sy
+            quadrant = q_in
+            while True:
+                if quadrant == 0:
+                    corners.append((x_hi, y_hi))
+                elif quadrant == 1:
+                    corners.append((x_lo, y_hi))
+                elif quadrant == 2:
+                    corners.append((x_lo, y_lo))
+                else:
+                    corners.append((x_hi, y_lo))
+                if quadrant == q_out:
+                    break
+                quadrant = (quadrant + 1) % 4
+            if order <= 0:
+                pi = pe[i][4]
+                i += 1
+            if order >= 0:
+                qj = qe[j][4]
+                j += 1
+            q_in = q_out
+        return ConvexPolygon._wrap(_convex_or_hull(corners))
+
 
     __add__ = minkowski
 
+    def _edge_list(self) -> list[tuple]:
+        """The edges as (dx, dy, half, start, end, normal quadrant), from the lowest (then
+        leftmost) vertex, so that their directions increase through [0, 2 pi); half is 0
+        for directions in [0, pi); the quadrant is that of the outward normal (dy, -dx).
+        Float differences have exact signs. A segment has two edges (there and back)."""
+        if self._edges is None:
+            pts = self._pts
+            n = len(pts)
+            out = []
+            if n > 1:
+                k0 = min(range(n), key=lambda k: (pts[k][1], pts[k][0]))
+                for k in range(n):
+                    a, b = pts[(k0 + k) % n], pts[(k0 + k + 1) % n]
+                    dx, dy = b[0] - a[0], b[1] - a[1]
+                    out.append((dx, dy, 0 if dy > 0 or (dy == 0 and dx > 0) else 1, a, b, _quadrant(dy, -dx)))
+            self._edges = out
+        return self._edges
+
     def translate(self, offset: Sequence[float]) -> ConvexPolygon:
-        dx, dy = float(offset[0]), float(offset[1])
-        return ConvexPolygon._wrap([(x + dx, y + dy) for x, y in self._pts])
+        """P + {offset}, outer (a Minkowski sum with a point)."""
+        return self.minkowski(ConvexPolygon._wrap(((float(offset[0]), float(offset[1])),)))
 
     def __neg__(self) -> ConvexPolygon:
-        """Point reflection through the origin, {-p}."""
+        """Point reflection through the origin, {-p} (exact)."""
         return ConvexPolygon._wrap([(-x, -y) for x, y in self._pts])
 
     def simplify_outer(self, max_vertices: int) -> ConvexPolygon:
         """A polygon with at most ``max_vertices`` vertices that contains this one.
 
         Repeatedly removes the edge whose removal (extending its two neighbours to their
-        meeting point) adds the least area. Needs ``max_vertices >= 4``.
+        meeting point) adds the least area; the meeting point is pushed outward until exact
+        tests put the removed vertices inside the new polygon. Needs ``max_vertices >= 4``.
         """
         if max_vertices < 4:
             raise ValueError(f"simplify_outer needs max_vertices >= 4, got {max_vertices}")
         v = list(self._pts)
+        rejected: set[Point] = set()
         while len(v) > max_vertices:
             best = None
             n = len(v)
             for i in range(n):
                 a, b, c, d = v[i - 1], v[i], v[(i + 1) % n], v[(i + 2) % n]
+                if (b, c) in rejected:
+                    continue
                 meet = _line_meet(a, b, c, d)
                 if meet is None:
                     continue
@@ -370,8 +410,14 @@ class ConvexPolygon:
             if best is None:
                 break
             _, i, meet = best
-            v[i] = meet
+            b, c = v[i], v[(i + 1) % len(v)]
+            outer = _outward_meet(v[i - 1], b, c, v[(i + 2) % len(v)], meet)
+            if outer is None:
+                rejected.add((b, c))  # cannot be certified: leave this edge
+                continue
+            v[i] = outer
             del v[(i + 1) % len(v)]
+            v = list(_convex_or_hull(v))
         return ConvexPolygon._wrap(v)
 
     def __repr__(self) -> str:
@@ -379,7 +425,7 @@ class ConvexPolygon:
 
 
 def hull_of(polygons: Iterable[ConvexPolygon]) -> ConvexPolygon:
-    """The convex hull of several polygons (empty ones ignored)."""
+    """The convex hull of several polygons (empty ones ignored; exact)."""
     parts = [p for p in polygons if not p.is_empty]
     if not parts:
         return ConvexPolygon.empty()
@@ -393,26 +439,27 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     Li et al. 2023 eq. 9). The whole circle when the sets touch or overlap.
 
     The difference set is the hull of the vertex differences, so its extreme directions are
-    among theirs; if those all fit in a wedge narrower than pi the set misses the origin.
+    among theirs. Relative to one of those differences (never to the centroids' difference,
+    which is zero when the centroids coincide), the directions all fit in a wedge narrower
+    than pi exactly when the difference set misses the origin; otherwise the whole circle.
     """
     o_pts, t_pts = origin_set.points, target_set.points
     if not o_pts or not t_pts:
         raise ValueError("bearing_range of an empty set")
-    tol = _REL_TOL * (origin_set._scale() + target_set._scale())
-    ox, oy = origin_set.centroid
-    tx, ty = target_set.centroid
+    tol = _CLIP_REL_TOL * (origin_set._scale() + target_set._scale())
     if len(o_pts) * len(t_pts) > 64:
-        # Many pairs: the n + m vertices of the difference set are cheaper than n * m pairs.
+        # Many pairs: the n + m vertices of the (outer) difference set are cheaper than n * m.
         t_pts = target_set.minkowski(-origin_set).points
         o_pts = ((0.0, 0.0),)
-    rx, ry = tx - ox, ty - oy  # a direction inside the difference set
-    ref = math.atan2(ry, rx)
+    rx = ry = 0.0
     lo = hi = 0.0
     d2min = math.inf
     atan2 = math.atan2
     for px, py in t_pts:
         for qx, qy in o_pts:
             dx, dy = px - qx, py - qy
+            if rx == 0.0 and ry == 0.0:
+                rx, ry = dx, dy  # the reference: the first difference (zero only if the sets meet)
             # Angle of d relative to r, in (-pi, pi].
             rel = atan2(rx * dy - ry * dx, rx * dx + ry * dy)
             if rel < lo:
@@ -427,11 +474,22 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
         return FULL_CIRCLE
     # The direction of a difference of length d is known to ~tol/d: widen by that, and by ulps.
     margin = 8 * tol / dmin + 1e-15
+    ref = atan2(ry, rx)
     return Arc.from_bounds(ref + lo - margin, ref + hi + margin)
 
 
 # ----- helpers --------------------------------------------------------------------------------
-def _convex_hull(points: list[Point]) -> tuple[Point, ...]:
+def _down(x: float) -> float:
+    return math.nextafter(x, -math.inf)
+
+
+def _up(x: float) -> float:
+    return math.nextafter(x, math.inf)
+
+
+def _convex_hull(points: Sequence[Point]) -> tuple[Point, ...]:
+    """The exact convex hull, strictly convex and CCW from the leftmost (then lowest) vertex
+    (Andrew's monotone chain with an exact orientation test)."""
     pts = sorted(set(points))
     if len(pts) <= 2:
         return tuple(pts)
@@ -439,7 +497,7 @@ def _convex_hull(points: list[Point]) -> tuple[Point, ...]:
     def chain(seq):
         out: list[Point] = []
         for p in seq:
-            while len(out) >= 2 and _cross3(out[-2], out[-1], p) <= 0:
+            while len(out) >= 2 and orient(*out[-2], *out[-1], *p) <= 0:
                 out.pop()
             out.append(p)
         return out
@@ -449,11 +507,228 @@ def _convex_hull(points: list[Point]) -> tuple[Point, ...]:
     return tuple(lower[:-1] + upper[:-1])
 
 
+def _convex_or_hull(cycle: list[Point]) -> tuple[Point, ...]:
+    """The points of a cyclic list as a strictly convex CCW polygon: the list itself when
+    exact tests show it already is one (every turn strictly left, but for points strictly
+    inside a straight run, which are dropped; the edge directions winding once), else its
+    exact hull. The common case costs one orientation test per vertex."""
+    pts = [p for k, p in enumerate(cycle) if p != cycle[k - 1]]
+    n = len(pts)
+    if n < 3:
+        return _convex_hull(cycle)
+    kept: list[Point] = []
+    ax, ay = pts[-1]
+    for k in range(n):
+        bx, by = pts[k]
+        cx, cy = pts[(k + 1) % n]
+        left = (bx - ax) * (cy - ay)
+        right = (by - ay) * (cx - ax)
+        if left - right > _ORIENT_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD:
+            kept.append((bx, by))
+        else:
+            turn = orient(ax, ay, bx, by, cx, cy)
+            if turn > 0:
+                kept.append((bx, by))
+            elif not (turn == 0 and min(ax, cx) <= bx <= max(ax, cx) and min(ay, cy) <= by <= max(ay, cy)
+                      and (ax, ay) != (cx, cy)):  # fmt: skip
+                return _convex_hull(cycle)
+            # (a point inside a straight run is dropped: the boundary is the same)
+        ax, ay = bx, by
+    return _if_winding_once(kept) or _convex_hull(cycle)
+
+
+def _if_winding_once(cycle: list[Point]) -> tuple[Point, ...] | None:
+    """A cycle of strict left turns as a polygon if its edge directions wind once around
+    (then it is strictly convex); else None."""
+    m = len(cycle)
+    if m < 3:
+        return None
+    changes = 0
+    px, py = cycle[-1]
+    previous = _half(cycle[-2], cycle[-1])
+    for qx, qy in cycle:
+        dy = qy - py
+        half = 0 if dy > 0 or (dy == 0 and qx > px) else 1
+        changes += half != previous
+        previous = half
+        px, py = qx, qy
+    return tuple(cycle) if changes == 2 else None
+
+
+def _clip(
+    pts: tuple[Point, ...], a: Point, b: Point, tol: float, box: tuple[float, float, float, float]
+) -> tuple[Point, ...]:
+    """The convex polygon ``pts`` cut by the half-plane left of a->b, outer (module doc).
+
+    Vertices within ``tol`` of the line are kept. A crossing point is placed where the edge
+    meets the line moved ``tol`` outward, then pushed off the edge's own line until an exact
+    test puts it on or outside that line and outside the clipping line; the exact hull of
+    the kept and new points is then a superset of the exact cut (docs/soundness.md).
+    ``box`` holds ``pts`` (the subject's bounds before any cut): a line that leaves the
+    whole box inside cannot cut.
+    """
+    ax, ay = a
+    ex, ey = b[0] - ax, b[1] - ay
+    length = math.hypot(ex, ey)
+    if length == 0.0:
+        return pts
+    nx, ny = -ey / length, ex / length  # inward unit normal of a CCW edge
+    # The box corner deepest on the outer side of the line.
+    cx = box[0] if nx > 0 else box[2]
+    cy = box[1] if ny > 0 else box[3]
+    if (cx - ax) * nx + (cy - ay) * ny >= -tol:
+        return pts
+    dist = [(x - ax) * nx + (y - ay) * ny for x, y in pts]
+    if min(dist) >= -tol:
+        return pts
+    if max(dist) < -tol:
+        return ()
+    kept: list[Point] = []
+    crossings: list[int] = []
+    m = len(pts)
+    for i in range(m):
+        d0, d1 = dist[i], dist[(i + 1) % m]
+        if d0 >= -tol:
+            kept.append(pts[i])
+        if (d0 >= -tol) != (d1 >= -tol):
+            u, w = pts[i], pts[(i + 1) % m]
+            t = (d0 + tol) / (d0 - d1)
+            crossing = _outward_crossing(u, w, t, a, b)
+            crossings.append(len(kept))
+            kept.append(crossing if crossing is not None else (w if d0 >= -tol else u))
+    if m >= 3 and len(crossings) == 2:
+        repaired = _repair_cut(kept, crossings)
+        if repaired is not None:
+            return repaired
+    return _convex_or_hull(kept)
+
+
+def _repair_cut(cycle: list[Point], crossings: list[int]) -> tuple[Point, ...] | None:
+    """A strictly convex CCW polygon with one run of vertices replaced by two new points,
+    made strictly convex again: only the turns at and next to the new points can fail, and
+    a failing old vertex there is reflex or flat, so dropping it only adds area (exact
+    tests). None when a new point itself fails (the caller takes the hull)."""
+    n = len(cycle)
+    # Rotate so that the two new points are the last two: [run..., c_out, c_in].
+    k = crossings[0]
+    if crossings[1] != (k + 1) % n:
+        k = crossings[1]
+        if crossings[0] != (k + 1) % n:
+            return None
+    run = cycle[k + 2:] + cycle[:k] if k + 2 <= n else cycle[(k + 2) % n:k]
+    c_out, c_in = cycle[k], cycle[(k + 1) % n]
+    while len(run) >= 2 and orient(*run[-2], *run[-1], *c_out) <= 0:
+        run.pop()
+    while len(run) >= 2 and orient(*c_in, *run[0], *run[1]) <= 0:
+        run.pop(0)
+    if len(run) < 2:
+        return None
+    if orient(*run[-1], *c_out, *c_in) <= 0 or orient(*c_out, *c_in, *run[0]) <= 0:
+        return None
+    # All turns are now strict left turns; convex if the edges wind once.
+    return _if_winding_once(run + [c_out, c_in])
+
+
+def _outward_crossing(u: Point, w: Point, t: float, a: Point, b: Point) -> Point | None:
+    """u + t (w - u), pushed right of u->w until exactly on or right of it and right of a->b;
+    None if that cannot be certified (the caller keeps the outer end point instead)."""
+    (ux, uy), (wx, wy) = u, w
+    ex, ey = wx - ux, wy - uy
+    length = math.hypot(ex, ey)
+    cx, cy = ux + t * ex, uy + t * ey
+    nx, ny = ey / length, -ex / length  # outward (right-hand) unit normal of u->w
+    # 16 ulps of the operands' scale: enough for the float filter to certify the side at once.
+    step = 16 * _EPS * (abs(ux) + abs(uy) + abs(wx) + abs(wy)) + 1e-300
+    for _ in range(40):
+        px, py = cx + step * nx, cy + step * ny
+        if orient(ux, uy, wx, wy, px, py) <= 0:
+            return (px, py) if orient(a[0], a[1], b[0], b[1], px, py) < 0 else None
+        step *= 4.0
+    return None
+
+
+def _thicken(pts: Sequence[Point]) -> ConvexPolygon:
+    """A polygon (>= 3 vertices) containing the point or segment ``pts``: the hull of the
+    corners of a box around each end point, rounded outward."""
+    g = guard(max(abs(c) for p in pts for c in p))
+    corners = []
+    for x, y in pts:
+        x0, x1, y0, y1 = _down(x - g), _up(x + g), _down(y - g), _up(y + g)
+        corners.extend(((x0, y0), (x1, y0), (x1, y1), (x0, y1)))
+    return ConvexPolygon._wrap(_convex_hull(corners))
+
+
+def _edge_order(e: tuple, f: tuple) -> int:
+    """-1 if edge e's direction comes first in [0, 2 pi), +1 if f's does, 0 if parallel (exact)."""
+    if e[2] != f[2]:
+        return -1 if e[2] < f[2] else 1
+    return -cross_sign(*e[3], *e[4], *f[3], *f[4])
+
+
+def _edge_before(e: tuple, f: tuple) -> bool:
+    """Whether edge e's direction comes strictly before f's in [0, 2 pi) (exact)."""
+    if e[2] != f[2]:
+        return e[2] < f[2]
+    return cross_sign(*e[3], *e[4], *f[3], *f[4]) > 0
+
+
+def _half(a: Point, b: Point) -> int:
+    """0 if the direction a->b is in [0, pi), else 1 (signs of float differences are exact)."""
+    dy = b[1] - a[1]
+    return 0 if dy > 0 or (dy == 0 and b[0] > a[0]) else 1
+
+
+def _quadrant(dx: float, dy: float) -> int:
+    """Quadrant of a non-zero direction: 0 for angles [0, pi/2), 1 [pi/2, pi), 2 [pi, 3pi/2), 3."""
+    if dx > 0 and dy >= 0:
+        return 0
+    if dx <= 0 and dy > 0:
+        return 1
+    if dx < 0 and dy <= 0:
+        return 2
+    return 3
+
+
+_CORNER_SIGNS = ((1, 1), (-1, 1), (-1, -1), (1, -1))
+
+
+def _outward_sum_corners(u: Point, w: Point, quadrants: Iterable[int]) -> list[Point]:
+    """Corners of the rounding box of u + w that face the given quadrants: the exact sum is
+    in that box, and each corner is the box's extreme point for directions in its quadrant."""
+    sx, sy = u[0] + w[0], u[1] + w[1]
+    ex, ey = two_sum_error_sign(u[0], w[0], sx), two_sum_error_sign(u[1], w[1], sy)
+    x_lo, x_hi = (_down(sx) if ex < 0 else sx), (_up(sx) if ex > 0 else sx)
+    y_lo, y_hi = (_down(sy) if ey < 0 else sy), (_up(sy) if ey > 0 else sy)
+    out = []
+    for q in quadrants:
+        gx, gy = _CORNER_SIGNS[q]
+        out.append((x_hi if gx > 0 else x_lo, y_hi if gy > 0 else y_lo))
+    return out
+
+
 def _cross3(o: Point, a: Point, b: Point) -> float:
     return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
-def _contains(pts: Sequence[Point], x: float, y: float, tol: float) -> bool:
+def _contains_exact(pts: Sequence[Point], x: float, y: float) -> bool:
+    n = len(pts)
+    if n == 0:
+        return False
+    if n == 1:
+        return pts[0] == (x, y)
+    if n == 2:
+        (ax, ay), (bx, by) = pts
+        return (orient(ax, ay, bx, by, x, y) == 0 and min(ax, bx) <= x <= max(ax, bx)
+                and min(ay, by) <= y <= max(ay, by))  # fmt: skip
+    for k in range(n):
+        ax, ay = pts[k]
+        bx, by = pts[(k + 1) % n]
+        if orient(ax, ay, bx, by, x, y) < 0:
+            return False
+    return True
+
+
+def _contains_within(pts: Sequence[Point], x: float, y: float, tol: float) -> bool:
     n = len(pts)
     if n == 0:
         return False
@@ -477,62 +752,6 @@ def _segment_distance(a: Point, b: Point, x: float, y: float) -> float:
     return math.hypot(x - a[0] - t * ex, y - a[1] - t * ey)
 
 
-def _intersect_degenerate(p: Sequence[Point], q: Sequence[Point], tol: float) -> ConvexPolygon:
-    """Intersection when one side is a point or a segment (sampled along the segment's line)."""
-    if len(p) > len(q):
-        p, q = q, p
-    if len(p) == 1:
-        return ConvexPolygon._wrap(p) if _contains(q, p[0][0], p[0][1], tol) else ConvexPolygon.empty()
-    # p is a segment: clip its parameter range against q.
-    (ax, ay), (bx, by) = p
-    t_lo, t_hi = 0.0, 1.0
-    if len(q) == 1:
-        return ConvexPolygon._wrap(q) if _segment_distance(p[0], p[1], *q[0]) <= tol else ConvexPolygon.empty()
-    edges = [(q[k], q[(k + 1) % len(q)]) for k in range(len(q))] if len(q) >= 3 else None
-    if edges is None:
-        # Two segments: they meet in at most a point unless collinear; keep it simple and outer.
-        hit = _segment_crossing(p, q, tol)
-        return ConvexPolygon._wrap([hit]) if hit is not None else ConvexPolygon.empty()
-    for (cx, cy), (dx, dy) in edges:
-        ex, ey = dx - cx, dy - cy
-        length = math.hypot(ex, ey)
-        if length == 0:
-            continue
-        d0 = (ex * (ay - cy) - ey * (ax - cx)) / length + tol
-        d1 = (ex * (by - cy) - ey * (bx - cx)) / length + tol
-        if d0 < 0 and d1 < 0:
-            return ConvexPolygon.empty()
-        if d0 < 0 or d1 < 0:
-            t = d0 / (d0 - d1)
-            if d0 < 0:
-                t_lo = max(t_lo, t)
-            else:
-                t_hi = min(t_hi, t)
-    if t_lo > t_hi:
-        return ConvexPolygon.empty()
-    a = (ax + t_lo * (bx - ax), ay + t_lo * (by - ay))
-    b = (ax + t_hi * (bx - ax), ay + t_hi * (by - ay))
-    return ConvexPolygon._wrap([a] if a == b else [a, b])
-
-
-def _segment_crossing(p: Sequence[Point], q: Sequence[Point], tol: float) -> Point | None:
-    (ax, ay), (bx, by) = p
-    (cx, cy), (dx, dy) = q
-    rx, ry, sx, sy = bx - ax, by - ay, dx - cx, dy - cy
-    denom = rx * sy - ry * sx
-    if denom == 0:
-        for x, y in (q[0], q[1]):
-            if _segment_distance(p[0], p[1], x, y) <= tol:
-                return (x, y)
-        return None
-    t = ((cx - ax) * sy - (cy - ay) * sx) / denom
-    u = ((cx - ax) * ry - (cy - ay) * rx) / denom
-    lr, ls = math.hypot(rx, ry), math.hypot(sx, sy)
-    if -tol / lr <= t <= 1 + tol / lr and -tol / ls <= u <= 1 + tol / ls:
-        return (ax + t * rx, ay + t * ry)
-    return None
-
-
 def _line_meet(a: Point, b: Point, c: Point, d: Point) -> Point | None:
     """Meeting point of line a->b extended forward and line c->d extended backward, if the
     turn from a->b to c->d is less than pi (else None)."""
@@ -547,44 +766,29 @@ def _line_meet(a: Point, b: Point, c: Point, d: Point) -> Point | None:
     return (a[0] + t * rx, a[1] + t * ry)
 
 
-def _dedupe(pts: list[Point], tol: float) -> list[Point]:
-    """Drop consecutive (and wrap-around) points closer than ``tol``."""
-    out: list[Point] = []
-    for p in pts:
-        if not out or abs(p[0] - out[-1][0]) + abs(p[1] - out[-1][1]) > tol:
-            out.append(p)
-    while len(out) > 1 and abs(out[0][0] - out[-1][0]) + abs(out[0][1] - out[-1][1]) <= tol:
-        out.pop()
-    return out
+def _outward_meet(a: Point, b: Point, c: Point, d: Point, meet: Point) -> Point | None:
+    """``meet`` pushed outward until exact tests put b and c in the triangle a, meet, d (so
+    replacing b and c by it only adds area); None if that cannot be certified."""
+    ex, ey = b[0] - a[0], b[1] - a[1]
+    fx, fy = d[0] - c[0], d[1] - c[1]
+    le, lf = math.hypot(ex, ey), math.hypot(fx, fy)
+    nx, ny = ey / le + fy / lf, -ex / le - fx / lf  # the sum of the two outward normals
+    norm = math.hypot(nx, ny)
+    if norm == 0.0:
+        return None
+    nx, ny = nx / norm, ny / norm
+    step = 4 * _EPS * (abs(meet[0]) + abs(meet[1])) + 1e-300
+    for _ in range(40):
+        m = (meet[0] + step * nx, meet[1] + step * ny)
+        if _in_triangle(b, a, m, d) and _in_triangle(c, a, m, d):
+            return m
+        step *= 4.0
+    return None
 
 
-def _drop_collinear(pts: list[Point], tol: float) -> tuple[Point, ...]:
-    """Remove reflex vertices and vertices within ``tol`` of the chord of their neighbours.
-
-    Each removal moves the boundary inward by at most ``tol`` (far below ``GUARD``); a
-    vertex is tested against the last vertex kept, so a run of removals cannot add up.
-    """
-    v = list(pts)
-    changed = True
-    while changed and len(v) > 2:
-        changed = False
-        kept: list[Point] = []
-        n = len(v)
-        for i in range(n):
-            px, py = kept[-1] if kept else v[-1]
-            cx, cy = v[i]
-            nx, ny = v[(i + 1) % n]
-            cross = (cx - px) * (ny - cy) - (cy - py) * (nx - cx)
-            chord = math.hypot(nx - px, ny - py)
-            redundant = cross <= tol * chord if chord > tol else math.hypot(cx - px, cy - py) <= tol
-            if redundant:
-                changed = True
-            else:
-                kept.append(v[i])
-        v = kept
-    if len(v) < 3:
-        return _convex_hull(list(pts))
-    return tuple(v)
+def _in_triangle(p: Point, a: Point, b: Point, c: Point) -> bool:
+    """Whether p is in the CCW triangle a, b, c, boundary included (exact)."""
+    return orient(*a, *b, *p) >= 0 and orient(*b, *c, *p) >= 0 and orient(*c, *a, *p) >= 0
 
 
 def _signed_area(pts: Sequence[Point]) -> float:
@@ -595,26 +799,3 @@ def _signed_area(pts: Sequence[Point]) -> float:
         x1, y1 = pts[(i + 1) % n]
         total += x0 * y1 - x1 * y0
     return 0.5 * total
-
-
-def _edges_from_bottom(pts: Sequence[Point]) -> tuple[Point, list[tuple[float, float, float]]]:
-    """The bottom-most (then left-most) vertex and the non-zero edges, each as (direction in
-    [0, 2pi), dx, dy). That vertex starts the edge of least direction (ties: lowest start)."""
-    n = len(pts)
-    edges = []
-    atan2 = math.atan2
-    best = None
-    x1, y1 = pts[0]
-    for k in range(n - 1, -1, -1):
-        x0, y0 = pts[k]
-        dx, dy = x1 - x0, y1 - y0
-        if dx != 0.0 or dy != 0.0:
-            a = atan2(dy, dx)
-            if a < 0:
-                a += TWO_PI
-            edges.append((a, dx, dy))
-            key = (a, y0, x0)
-            if best is None or key < best[0]:
-                best = (key, k)
-        x1, y1 = x0, y0
-    return (pts[best[1]] if best is not None else pts[0]), edges
