@@ -13,9 +13,10 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import exact_oracle as exact
 from hilloc.geometry import Arc, ConvexPolygon, bearing_range, hull_of
 from hilloc.geometry.polygon import GUARD
+
+import exact_oracle as exact
 
 coords = st.floats(-5, 5, allow_nan=False)
 clouds = st.lists(st.tuples(coords, coords), min_size=3, max_size=14)
@@ -250,6 +251,9 @@ def test_bearing_range_with_coincident_centroids_is_full():
     assert bearing_range(inside, field).is_full
     touching = ConvexPolygon([(1.0, 0.0)])
     assert bearing_range(touching, field).is_full
+    # The reviewer's case: no vertex down-left of the centroid, every atan2(+-0, +0) was 0.
+    triangle = ConvexPolygon([(1.0, 1.0), (-2.0, 0.0), (1.0, -1.0)])
+    assert bearing_range(sensor, triangle).is_full
 
 
 def test_bearing_range_is_full_when_sets_touch_or_overlap():

@@ -267,10 +267,10 @@ class SetTheoreticLocalizer:
             # set earlier, which the update reports anyway.
             return self._checked(i, dets, prune([[True]] * len(dets), 1))
         distances = [_distance_bounds(position, p) for p in markers]
-        e_r = model.range_bound_m
         candidates = []
         for det in dets:
             direction = _measured_direction(det, heading, model)
+            e_r = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[1]
             row = []
             for j in range(len(markers)):
                 plausible = direction.intersection(bearings_to[j]) is not None
@@ -297,10 +297,11 @@ class SetTheoreticLocalizer:
         heading: Arc,
     ) -> Arc:
         """L_theta,i by eq. (8)-(9) with the unions of eq. (19)."""
-        e_a = self.models[i].bearing_bound_rad
+        model = self.models[i]
         for q, det in enumerate(dets):
             if not corr.detection_certain[q]:
                 continue
+            e_a = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[0]
             arcs = []
             for j in corr.survivors[q]:
                 beta = bearings_to[j]
@@ -386,8 +387,9 @@ class SetTheoreticLocalizer:
         For angle-only sensors the cone is cut at the largest distance between the two sets,
         which loses nothing of their Minkowski combination.
         """
-        if model.range_bound_m is not None and det.range_m is not None:
-            r_min, r_max = det.range_m - model.range_bound_m, det.range_m + model.range_bound_m
+        e_r = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[1]
+        if e_r is not None and det.range_m is not None:
+            r_min, r_max = det.range_m - e_r, det.range_m + e_r
         else:
             r_min, r_max = 0.0, _max_distance(origin_set, target_set)
         return ConvexPolygon.annular_sector((0.0, 0.0), r_min, r_max, bearings, self.config.arc_step_rad)
@@ -402,8 +404,9 @@ class SetTheoreticLocalizer:
 
 
 def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc:
-    """World directions alpha + L_theta +- e_a consistent with a bearing (eq. 13, 18)."""
-    e_a = model.bearing_bound_rad
+    """World directions alpha + L_theta +- e_a consistent with a bearing (eq. 13, 18), e_a
+    widened by the detection's motion slack."""
+    e_a = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[0]
     return heading.shift(Interval(det.bearing_rad - e_a, det.bearing_rad + e_a))
 
 

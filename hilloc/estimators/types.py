@@ -14,17 +14,44 @@ class Detection:
     """One detection of an unidentified marker, in the sensor's frame.
 
     ``bearing_rad`` is counter-clockwise from the sensor's heading; ``range_m`` is None for
-    angle-only sensors (monocular cameras).
+    angle-only sensors (monocular cameras). ``motion_slack_m``: how far the marker may have
+    moved between the detection and the time of the update it is used in (e.g. v_max times
+    the time between them, when several detections at spread times update the sets at
+    once); the update widens this detection's bounds to cover it (``widened_bounds``).
     """
 
     bearing_rad: float
     range_m: float | None = None
+    motion_slack_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not math.isfinite(self.bearing_rad):
             raise ValueError(f"Detection.bearing_rad must be finite, got {self.bearing_rad}")
         if self.range_m is not None and not (math.isfinite(self.range_m) and self.range_m >= 0):
             raise ValueError(f"Detection.range_m must be a finite distance >= 0, got {self.range_m}")
+        if not (math.isfinite(self.motion_slack_m) and self.motion_slack_m >= 0):
+            raise ValueError(f"Detection.motion_slack_m must be a finite distance >= 0, got {self.motion_slack_m}")
+
+    def widened_bounds(self, bearing_bound_rad: float, range_bound_m: float | None) -> tuple[float, float | None]:
+        """(e_a, e_r) that bound this detection's errors about the marker *at the update's
+        time*, given the sensor's bounds about the marker at the detection's time.
+
+        A marker that moved by at most s from m' to m is at a distance within s of |m' - l|
+        and, seen from l, in a direction within asin(s / |m' - l|) of m' (|m' - l| > s); the
+        measured range bounds |m' - l| >= range_m - e_r. Without a range (or too close for
+        that bound) the bearing is unconstrained: e_a = pi. Rounded outward.
+        """
+        s = self.motion_slack_m
+        if s == 0.0:
+            return bearing_bound_rad, range_bound_m
+        e_r = None if range_bound_m is None else math.nextafter(range_bound_m + s, math.inf)
+        if self.range_m is None or range_bound_m is None:
+            return math.pi, e_r
+        nearest = math.nextafter(self.range_m - range_bound_m, -math.inf)
+        if nearest <= s:
+            return math.pi, e_r
+        turn = math.asin(min(1.0, math.nextafter(s / nearest, math.inf)))
+        return min(math.pi, math.nextafter(math.nextafter(bearing_bound_rad + turn, math.inf), math.inf)), e_r
 
 
 @dataclass(frozen=True, slots=True)

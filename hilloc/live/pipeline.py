@@ -2,8 +2,9 @@
 
 For each completed scan: learn the background (first scans of each lidar), detect the
 marker bar, ``predict`` by the time since the last update and ``update`` with that lidar's
-detections. Time is the detections' own time (the mean time of their samples), never when
-the loop ran.
+detections. Time is the detections' own time, never when the loop ran: the sets are
+updated at the newest detection's time, and each older detection of the same scan enters
+with its bounds widened by how far the marker may have moved since (v_max times the gap).
 
 Out-of-order detections are the rule, not the exception: a lidar's scan completes up to a
 revolution after the bar was seen, so a detection from one lidar is often older than the
@@ -71,6 +72,11 @@ def containment(state: LocalizerState, truth_xy: tuple[float, float], robot_radi
         marker_set_area_m2=marker.area,
         boundary_distance_m=_signed_distance(marker, truth_xy),
     )
+
+
+def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
+    """v_max * dt, rounded up (0 for dt = 0)."""
+    return math.nextafter(v_max_mps * dt_s, math.inf) if dt_s > 0 else 0.0
 
 
 def _signed_distance(polygon: ConvexPolygon, point: tuple[float, float]) -> float:
@@ -158,9 +164,15 @@ class LabPipeline:
         """Fold detections already on the OptiTrack clock."""
         if not detections:
             return None
-        t = sum(d.time_s for d in detections) / len(detections)
+        # The sets are updated at the newest detection's time; an older one (clutter is in
+        # the model, so a scan may hold several, up to a revolution apart) is used with the
+        # distance the marker may have moved since, v_max times the time between.
+        t = max(d.time_s for d in detections)
+        v_max = self.calibration.max_speed_mps
         self.steps += 1
-        measurement = {self.lidar_index[lidar_id]: [d.as_detection() for d in detections]}
+        measurement = {self.lidar_index[lidar_id]: [
+            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, t - d.time_s)) for d in detections
+        ]}  # fmt: skip
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t
