@@ -2,23 +2,27 @@
 
 As in Li et al. 2023, Sec. 6.5: with OptiTrack ground truth of the robot's marker and the
 lidars' detections of it, fit each lidar's pose by least squares, then take the noise bounds
-as the *maximum* errors of the associated detections. Done here per lidar (each gets its own
-e_a, e_r), with:
+from the errors of the associated detections. Done here per lidar (each gets its own e_a,
+e_r), with:
 
 - association gated against the ground truth, iterated with the fit (fit, re-gate, refit),
   the rest counted as clutter;
 - the lidar-to-OptiTrack clock offset estimated per lidar (a scan of offsets, the one whose
   pose fit needs the smallest bounds: max bearing error times max range error), since errors
   grow with speed when clocks are off;
+- bounds that cover the noise, not just the errors seen at the fitted pose (which are biased
+  low): the largest error over the pose's half-sample spread, plus an order-statistics
+  margin for the sample maximum falling short of the support (``noise_bound``, and
+  docs/soundness.md, "Calibrated bounds");
 - explicit trimming only on request (``trim_fraction``, default 0), with the count of
   samples each bound no longer covers;
-- v_max from the ground truth over windows of ``speed_window_s`` (OptiTrack's millimetre
-  jitter over a 3 ms frame would read as metres per second), plus the jitter's worst
-  contribution over that window.
+- v_max that bounds the ground truth's displacement over every dt, OptiTrack's jitter
+  included (``speed_bound``).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -183,6 +187,72 @@ def _associate(pose, truth_at_scan, scans, gate_bearing, gate_range):
     return np.array(chosen_b), np.array(chosen_r), np.array(rows, dtype=int), clutter
 
 
+#: The order-statistics margin of the bounds: from the top ``SPACING_K`` errors, for a
+#: confidence of 1 - ``SPACING_ALPHA`` that the support is covered (docs/soundness.md).
+SPACING_K = 10
+SPACING_ALPHA = 1e-3
+
+
+def support_bound(values: np.ndarray, skip: int = 0, k: int = SPACING_K, alpha: float = SPACING_ALPHA) -> float:
+    """An upper confidence bound on the supremum of the distribution ``values`` are drawn
+    from (independently), the ``skip`` largest left out: M_1 + r (M_1 - M_k) over the top k
+    remaining, r = alpha^(-1/(k-1)) - 1. If the density is positive and continuous at the
+    supremum (exactly, if it is uniform near it), the support exceeds this with probability
+    alpha: the gaps below the supremum are then those of a Poisson process, and
+    P(b - M_1 > r (M_1 - M_k)) = (1 + r)^-(k-1)."""
+    top = np.sort(np.asarray(values, dtype=float))[::-1][skip : skip + k]
+    if len(top) < k:
+        raise CalibrationError(f"{len(values)} samples ({skip} trimmed): need at least {k} for a bound")
+    r = alpha ** (-1.0 / (k - 1)) - 1.0
+    return float(top[0] + r * (top[0] - top[-1]))
+
+
+def pose_spread(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, ranges: np.ndarray) -> np.ndarray:
+    """How far (|dx|, |dy|, |d heading|) the minimax pose moves when fitted to half of the
+    samples instead of all, the largest over four halves (alternate samples, alternate pairs)."""
+    index = np.arange(len(bearings))
+    halves = (index % 2 == 0, index % 2 == 1, index // 2 % 2 == 0, index // 2 % 2 == 1)
+    spread = np.zeros(3)
+    for half in halves:
+        moved = minimax_pose(pose, truth[half], bearings[half], ranges[half]) - pose
+        moved[2] = math.remainder(moved[2], 2 * math.pi)
+        spread = np.maximum(spread, np.abs(moved))
+    return spread
+
+
+def noise_bounds(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, ranges: np.ndarray,
+                 trimmed: int = 0) -> tuple[float, float]:  # fmt: skip
+    """(bearing, range) bounds on the noise of these associated samples (truth positions and
+    measured bearings, ranges) at the lidar's true pose, which ``pose`` only estimates:
+
+    - the pose's own uncertainty: the (``trimmed`` + 1)-th largest error, maximised over the
+      box pose +- ``pose_spread`` (at its 8 corners: each error is affine in the pose up to a
+      curvature term, added twice, so the largest absolute error is largest at a corner; for
+      ``trimmed`` > 0 a lower order statistic is not convex in the pose, and the corners are
+      a heuristic);
+    - the sample maximum's shortfall from the support: the margin of ``support_bound`` on the
+      errors at ``pose``.
+    """
+    spread = pose_spread(pose, truth, bearings, ranges)
+    worst_b = worst_r = 0.0
+    for signs in itertools.product((-1.0, 1.0), repeat=3):
+        b_pred, r_pred = _predict(pose + np.array(signs) * spread, truth)
+        worst_b = max(worst_b, float(np.sort(np.abs(_wrap(bearings - b_pred)))[-trimmed - 1]))
+        worst_r = max(worst_r, float(np.sort(np.abs(ranges - r_pred))[-trimmed - 1]))
+    b_pred, r_pred = _predict(pose, truth)
+    eb, er = np.abs(_wrap(bearings - b_pred)), np.abs(ranges - r_pred)
+    shift, nearest = math.hypot(spread[0], spread[1]), float(r_pred.min())
+    if shift >= nearest / 2:
+        raise CalibrationError(f"the pose is uncertain by {shift:.3f} m, the bar seen at {nearest:.3f} m")
+    # Second-order terms of the bearing and range over a position shift d at range >= r - d:
+    # |Hessian| <= 1/(r-d)^2 and 1/(r-d), so each is within d^2/(2(r-d)^2) and d^2/(2(r-d)) of affine.
+    curvature_b = shift**2 / (2 * (nearest - shift) ** 2)
+    curvature_r = shift**2 / (2 * (nearest - shift))
+    gap_b = support_bound(eb, trimmed) - float(np.sort(eb)[-trimmed - 1])
+    gap_r = support_bound(er, trimmed) - float(np.sort(er)[-trimmed - 1])
+    return worst_b + 2 * curvature_b + gap_b, worst_r + 2 * curvature_r + gap_r
+
+
 def calibrate_lidar(
     samples: Samples,
     truth: TruthTrack,
@@ -217,7 +287,7 @@ def calibrate_lidar(
             gr = max(4 * float(np.max(np.abs(res[n:]))), 0.02)
             gb, gr = min(gb, gate[0]), min(gr, gate[1])
         b_pred, r_pred = _predict(pose, at_scan[rows])
-        return pose, cov, _wrap(b - b_pred), r - r_pred, len(rows), clutter, b_pred, r_pred
+        return pose, cov, _wrap(b - b_pred), r - r_pred, len(rows), clutter, b_pred, r_pred, (at_scan[rows], b, r)
 
     start = np.array(pose0, dtype=float)
     best = None
@@ -227,7 +297,7 @@ def calibrate_lidar(
         got = solve(offset, start)
         if got is None:
             return
-        _, _, eb, er, _, _, _, _ = got
+        _, _, eb, er, _, _, _, _, _ = got
         # The bounded-error criterion: the offset whose errors need the smallest bounds.
         cost = float(np.max(np.abs(eb)) * np.max(np.abs(er)))
         if best is None or cost < best[0]:
@@ -248,7 +318,8 @@ def calibrate_lidar(
         )
     # The chosen offset, solved to the end: more rounds of re-gating, a finer minimax.
     offset = best[1]
-    pose, cov, eb, er, n, clutter, b_true, r_true = solve(offset, best[2][0], refine=300, rounds=3) or best[2]
+    final = solve(offset, best[2][0], refine=300, rounds=3) or best[2]
+    pose, cov, eb, er, n, clutter, b_true, r_true, associated = final
     at_assoc = truth.at(times - offset)
     spread = np.nanmax(at_assoc, axis=0) - np.nanmin(at_assoc, axis=0)
     if np.hypot(*spread) < 0.3:
@@ -257,13 +328,8 @@ def calibrate_lidar(
             "the pose is not observable: drive it over most of the field"
         )
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
-    bearing_errors, range_errors = np.abs(eb), np.abs(er)
     trimmed = int(math.floor(trim_fraction * n))
-    if trimmed:
-        bearing_bound = float(np.sort(bearing_errors)[-trimmed - 1])
-        range_bound = float(np.sort(range_errors)[-trimmed - 1])
-    else:
-        bearing_bound, range_bound = float(bearing_errors.max()), float(range_errors.max())
+    bearing_bound, range_bound = noise_bounds(pose, *associated, trimmed)
     return LidarFit(
         lidar_id=samples.lidar_id,
         x_m=float(pose[0]),
@@ -284,15 +350,25 @@ def calibrate_lidar(
     )
 
 
-def speed_bound(truth: TruthTrack, window_s: float = 0.2) -> tuple[float, float]:
-    """(v_max, jitter): the largest speed over windows of ``window_s``, plus what the
-    positions' jitter (the RMS of their second differences, a noise estimate) can add."""
+def speed_bound(truth: TruthTrack) -> tuple[float, float]:
+    """(v_max, jitter). v_max bounds |z(t + dt) - z(t)| <= v_max dt for *every* t and dt >= 0
+    on the track z as the calibration and the containment check read it (linear between
+    frames): the live loop predicts by the time between consecutive detections of any lidar,
+    which can be any dt down to 0, so no window may average the speed. A piecewise-linear
+    track's largest difference quotient is its largest frame-to-frame speed (by the triangle
+    inequality), so v_max is that, rounded up, plus the ``support_bound`` margin for a later
+    session's speeds exceeding this one's. OptiTrack's jitter is inside these speeds, not
+    subtracted: it moves z, and z is what the sets are checked against. ``jitter`` (the RMS
+    of the second differences over sqrt(6), a noise estimate) is reported, not used.
+    Frames not later than the one before are skipped (the containment check drops them)."""
     t, xy = truth.times, truth.xy
-    if len(t) < 10 or t[-1] - t[0] < 2 * window_s:
+    if len(t) < 10 or t[-1] - t[0] < 0.4:
         raise CalibrationError("ground truth: too short a track to bound the robot's speed")
-    later = np.interp(t + window_s, t, xy[:, 0]), np.interp(t + window_s, t, xy[:, 1])
-    valid = t + window_s <= t[-1]
-    speeds = np.hypot(later[0] - xy[:, 0], later[1] - xy[:, 1])[valid] / window_s
+    dt = np.diff(t)
+    later = dt > 0
+    speeds = np.hypot(*np.diff(xy, axis=0)[later].T) / dt[later]
+    # The float speeds are within a few ulps of the exact ones: 1e-12 relative covers them.
+    v_max = support_bound(speeds) * (1 + 1e-12)
     second = xy[2:] - 2 * xy[1:-1] + xy[:-2]
     jitter = float(np.sqrt(np.mean(np.sum(second**2, axis=1)) / 6.0))
-    return float(speeds.max()) + 2 * jitter / window_s, jitter
+    return v_max, jitter
