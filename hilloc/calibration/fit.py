@@ -191,6 +191,8 @@ def _associate(pose, truth_at_scan, scans, gate_bearing, gate_range):
 #: confidence of 1 - ``SPACING_ALPHA`` that the support is covered (docs/soundness.md).
 SPACING_K = 10
 SPACING_ALPHA = 1e-3
+#: The box of poses the bounds hold over: the fitted pose +- this times ``pose_spread``.
+SPREAD_FACTOR = 2.0
 
 
 def support_bound(values: np.ndarray, skip: int = 0, k: int = SPACING_K, alpha: float = SPACING_ALPHA) -> float:
@@ -226,14 +228,14 @@ def noise_bounds(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, rang
     measured bearings, ranges) at the lidar's true pose, which ``pose`` only estimates:
 
     - the pose's own uncertainty: the (``trimmed`` + 1)-th largest error, maximised over the
-      box pose +- ``pose_spread`` (at its 8 corners: each error is affine in the pose up to a
+      box pose +- ``SPREAD_FACTOR`` ``pose_spread`` (at its 8 corners: each error is affine in the pose up to a
       curvature term, added twice, so the largest absolute error is largest at a corner; for
       ``trimmed`` > 0 a lower order statistic is not convex in the pose, and the corners are
       a heuristic);
     - the sample maximum's shortfall from the support: the margin of ``support_bound`` on the
       errors at ``pose``.
     """
-    spread = pose_spread(pose, truth, bearings, ranges)
+    spread = SPREAD_FACTOR * pose_spread(pose, truth, bearings, ranges)
     worst_b = worst_r = 0.0
     for signs in itertools.product((-1.0, 1.0), repeat=3):
         b_pred, r_pred = _predict(pose + np.array(signs) * spread, truth)
