@@ -12,7 +12,7 @@ e_r), with:
   grow with speed when clocks are off;
 - bounds that cover the noise, not just the errors seen at the fitted pose (which are biased
   low): the largest error over the pose's half-sample spread, plus an order-statistics
-  margin for the sample maximum falling short of the support (``noise_bound``, and
+  margin for the sample maximum falling short of the support (``noise_bounds``, and
   docs/soundness.md, "Calibrated bounds");
 - explicit trimming only on request (``trim_fraction``, default 0), with the count of
   samples each bound no longer covers;
@@ -228,10 +228,10 @@ def noise_bounds(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, rang
     measured bearings, ranges) at the lidar's true pose, which ``pose`` only estimates:
 
     - the pose's own uncertainty: the (``trimmed`` + 1)-th largest error, maximised over the
-      box pose +- ``SPREAD_FACTOR`` ``pose_spread`` (at its 8 corners: each error is affine in the pose up to a
-      curvature term, added twice, so the largest absolute error is largest at a corner; for
-      ``trimmed`` > 0 a lower order statistic is not convex in the pose, and the corners are
-      a heuristic);
+      box pose +- ``SPREAD_FACTOR`` x ``pose_spread`` (at its 8 corners: each error is affine
+      in the pose up to a curvature term, added twice, so the largest absolute error is
+      largest at a corner; for ``trimmed`` > 0 a lower order statistic is not convex in the
+      pose, and the corners are a heuristic);
     - the sample maximum's shortfall from the support: the margin of ``support_bound`` on the
       errors at ``pose``.
     """
@@ -331,7 +331,10 @@ def calibrate_lidar(
         )
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
     trimmed = int(math.floor(trim_fraction * n))
-    bearing_bound, range_bound = noise_bounds(pose, *associated, trimmed)
+    try:
+        bearing_bound, range_bound = noise_bounds(pose, *associated, trimmed)
+    except CalibrationError as e:
+        raise CalibrationError(f"{samples.lidar_id}: {e}") from None
     return LidarFit(
         lidar_id=samples.lidar_id,
         x_m=float(pose[0]),
@@ -362,13 +365,12 @@ def speed_bound(truth: TruthTrack) -> tuple[float, float]:
     session's speeds exceeding this one's. OptiTrack's jitter is inside these speeds, not
     subtracted: it moves z, and z is what the sets are checked against. ``jitter`` (the RMS
     of the second differences over sqrt(6), a noise estimate) is reported, not used.
-    Frames not later than the one before are skipped (the containment check drops them)."""
-    t, xy = truth.times, truth.xy
-    if len(t) < 10 or t[-1] - t[0] < 0.4:
+    Frames not later than the one before are dropped, as the containment check drops them."""
+    later = np.concatenate(([True], np.diff(truth.times) > 0))
+    t, xy = truth.times[later], truth.xy[later]
+    if len(t) <= SPACING_K or t[-1] - t[0] < 0.4:
         raise CalibrationError("ground truth: too short a track to bound the robot's speed")
-    dt = np.diff(t)
-    later = dt > 0
-    speeds = np.hypot(*np.diff(xy, axis=0)[later].T) / dt[later]
+    speeds = np.hypot(*np.diff(xy, axis=0).T) / np.diff(t)
     # The float speeds are within a few ulps of the exact ones: 1e-12 relative covers them.
     v_max = support_bound(speeds) * (1 + 1e-12)
     second = xy[2:] - 2 * xy[1:-1] + xy[:-2]

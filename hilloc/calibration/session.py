@@ -117,8 +117,8 @@ def write_toml(path: Path, data: Collected, fits: list[LidarFit], v_max: float, 
         "# Written by `hilloc calibrate`. Units: metres, degrees, seconds.",
         "",
         "[provenance]",
-        'source = "hilloc calibrate: least-squares poses refined to minimax; bounds = largest errors over the '
-        'pose\'s half-sample spread + order-statistics margin (docs/soundness.md, Calibrated bounds)"',
+        'source = "hilloc calibrate: least-squares poses refined to minimax; bounds = largest errors over twice '
+        'the half-sample pose spread + order-statistics margin (docs/soundness.md, Calibrated bounds)"',
         "recordings = [" + ", ".join(f'"{log}"' for log in data.logs) + "]",
         f'date = "{datetime.date.today().isoformat()}"',
         f'hilloc_version = "{__version__}"',
