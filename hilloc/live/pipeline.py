@@ -23,7 +23,6 @@ import math
 from dataclasses import dataclass, replace
 
 from hilloc.config import Calibration, Hardware
-from hilloc.devices.frames import LidarScan
 from hilloc.estimators import (
     LocalizerConfig,
     LocalizerState,
@@ -34,6 +33,7 @@ from hilloc.estimators import (
     SetTheoreticLocalizer,
     StepStatus,
 )
+from hilloc.frames import LidarScan
 from hilloc.geometry import Arc, ConvexPolygon
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
 

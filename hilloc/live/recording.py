@@ -23,7 +23,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from hilloc.devices.frames import LidarScan, MocapFrame, RigidBodyPose
+from hilloc.frames import LidarScan, MocapFrame, RigidBodyPose
 from hilloc.perception.bar_detector import BarDetection
 
 FORMAT_VERSION = 1

@@ -23,7 +23,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from hilloc.config import Calibration, Hardware
-from hilloc.devices.frames import LidarScan
+from hilloc.frames import LidarScan
 from hilloc.geometry import ConvexPolygon
 from hilloc.live.pipeline import Containment, StepResult
 

@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
-from hilloc.devices.frames import LidarScan, MocapFrame
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
+from hilloc.frames import LidarScan, MocapFrame
 from hilloc.live.pipeline import LabPipeline, StepResult, containment
 from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, RecordingWriter, read_recording
 from hilloc.perception.bar_detector import DetectorConfig

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilloc.devices.frames import LidarScan
 from hilloc.estimators.types import Detection
+from hilloc.frames import LidarScan
 
 
 @dataclass(frozen=True)

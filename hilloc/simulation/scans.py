@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from hilloc.devices.frames import LidarScan
+from hilloc.frames import LidarScan
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hilloc.devices.frames import MocapFrame, RigidBodyPose
+from hilloc.frames import MocapFrame, RigidBodyPose
 from hilloc.live.recording import RecordingWriter
 from hilloc.perception.bar_detector import BarDetection
 from hilloc.simulation.scene import lissajous

@@ -28,9 +28,9 @@ import struct
 import time
 from dataclasses import dataclass
 
-from hilloc.devices.frames import MocapFrame, RigidBodyPose
 from hilloc.devices.natnet import protocol as n
 from hilloc.devices.threaded import DeviceReader
+from hilloc.frames import MocapFrame, RigidBodyPose
 
 
 class NatNetError(RuntimeError):

@@ -18,7 +18,7 @@ start and sets it on stop; on a pty or a socket the ioctl is unavailable,
 which is counted, not fatal.
 
 Units: the device reports clockwise degrees and millimetres; the reader emits
-counter-clockwise radians in (-pi, pi] and metres (``hilloc.devices.frames``).
+counter-clockwise radians in (-pi, pi] and metres (``hilloc.frames``).
 """
 
 from __future__ import annotations
@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import serial
 
-from hilloc.devices.frames import LidarScan
 from hilloc.devices.rplidar import protocol as p
 from hilloc.devices.threaded import DeviceReader
+from hilloc.frames import LidarScan
 
 BYTES_PER_SECOND = p.BAUD_RATE / 10
 #: Consecutive valid frames needed to accept the first of them (costs ~1 ms of latency).
