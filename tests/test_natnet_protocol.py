@@ -7,18 +7,8 @@ import pytest
 
 from hilloc.devices.natnet import protocol as n
 
-
-def _find_data() -> Path:
-    """shared/testdata lies beside the repository (as on the lab's machines and in CI)."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "shared" / "testdata" / "natnet-motive2.1"
-        if candidate.is_dir():
-            return candidate
-    return here.parents[2] / "shared" / "testdata" / "natnet-motive2.1"
-
-
-DATA = _find_data()
+#: Real Motive 2.1 datagrams (BSD-3, see LICENSE.python_natnet there), bytes as captured.
+DATA = Path(__file__).parent / "data" / "natnet-motive2.1"
 V3 = (3, 0)
 
 

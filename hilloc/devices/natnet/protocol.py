@@ -4,7 +4,7 @@ Each packet is a frozen dataclass with ``decode(payload, version)`` and
 ``encode(version)``. Which fields exist in which NatNet version is data
 (``SINCE``), not ``if`` statements scattered through a parser. Supported and
 tested: NatNet 3.0 (byte for byte against datagrams captured from Motive
-2.1, ``shared/testdata/natnet-motive2.1``), 3.1, 4.0 and 4.1 (per-dataset byte
+2.1, ``tests/data/natnet-motive2.1``), 3.1, 4.0 and 4.1 (per-dataset byte
 sizes, the asset section, the precision timestamp). NatNet 2.x frames (per-body
 marker arrays) are not decoded: a 2.x server is refused with a clear error.
 
