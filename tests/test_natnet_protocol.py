@@ -147,7 +147,7 @@ def test_sizes_make_4_1_frames_longer_than_4_0():
 
 def test_malformed_packets_name_the_offset():
     raw, _, payload = load("mocapframe_packet_v3.bin")
-    with pytest.raises(n.ProtocolError, match=r"rigid body orientation needs 16 bytes at offset \d+"):
+    with pytest.raises(n.ProtocolError, match=r"rigid body count 1 at offset 72 does not fit the 24 bytes left"):
         n.FrameOfData.decode(payload[:100], V3)
     with pytest.raises(n.ProtocolError, match="header says 332 payload bytes, 331 arrived"):
         n.split_packet(raw[:-1])

@@ -58,49 +58,116 @@ class ProtocolError(ValueError):
 
 
 class _In:
-    """A cursor over a payload that names the offset of whatever is missing."""
+    """A cursor over a payload that names the offset of whatever is missing.
+
+    Every count and byte size read from the wire is checked against the bytes left before
+    anything is read with it, so no datagram can make the decoder loop, allocate or move
+    backwards: decoding costs at most a few passes over the datagram."""
 
     def __init__(self, data: bytes, what: str) -> None:
-        self.data = memoryview(data)
+        self.data = bytes(data)
         self.offset = 0
         self.what = what
 
+    @property
+    def left(self) -> int:
+        return len(self.data) - self.offset
+
     def take(self, fmt: str, part: str):
         size = struct.calcsize(fmt)
-        if self.offset + size > len(self.data):
+        if size > self.left:
             raise ProtocolError(
-                f"{self.what}: {part} needs {size} bytes at offset {self.offset}, "
-                f"only {len(self.data) - self.offset} left"
+                f"{self.what}: {part} needs {size} bytes at offset {self.offset}, only {self.left} left"
             )
         values = struct.unpack_from(fmt, self.data, self.offset)
         self.offset += size
         return values if len(values) > 1 else values[0]
 
+    def count(self, part: str, item_size: int) -> int:
+        """A signed 32-bit count of items of at least ``item_size`` bytes each."""
+        at = self.offset
+        n = self.take("<i", part)
+        if n < 0 or n * item_size > self.left:
+            raise ProtocolError(
+                f"{self.what}: {part} {n} at offset {at} does not fit the {self.left} bytes left "
+                f"({item_size} or more each)"
+            )
+        return n
+
+    def byte_size(self, part: str) -> int:
+        """A signed 32-bit byte size of what follows (NatNet >= 4.1)."""
+        at = self.offset
+        size = self.take("<i", part)
+        if not 0 <= size <= self.left:
+            raise ProtocolError(f"{self.what}: {part} {size} at offset {at} is not in [0, {self.left}], the bytes left")
+        return size
+
     def raw(self, size: int, part: str) -> bytes:
-        if self.offset + size > len(self.data):
-            raise ProtocolError(f"{self.what}: {part} needs {size} bytes at offset {self.offset}")
-        out = bytes(self.data[self.offset : self.offset + size])
+        if not 0 <= size <= self.left:
+            raise ProtocolError(
+                f"{self.what}: {part} needs {size} bytes at offset {self.offset}, only {self.left} left"
+            )
+        out = self.data[self.offset : self.offset + size]
         self.offset += size
         return out
 
     def cstring(self, part: str) -> str:
-        end = bytes(self.data[self.offset :]).find(b"\0")
+        end = self.data.find(b"\0", self.offset)
         if end < 0:
             raise ProtocolError(f"{self.what}: {part} at offset {self.offset} has no terminating NUL")
-        text = bytes(self.data[self.offset : self.offset + end]).decode("utf-8", errors="replace")
-        self.offset += end + 1
+        text = self.data[self.offset : end].decode("utf-8", errors="replace")
+        self.offset = end + 1
         return text
+
+    def cstrings(self, n: int, part: str) -> tuple[str, ...]:
+        """``n`` NUL-terminated strings, split in one pass."""
+        if n == 0:
+            return ()
+        pieces = self.data[self.offset :].split(b"\0", n)
+        if len(pieces) <= n:
+            raise ProtocolError(
+                f"{self.what}: {part} {len(pieces)} of {n} at offset {self.offset} has no terminating NUL"
+            )
+        self.offset += sum(len(p) for p in pieces[:n]) + n
+        return tuple(p.decode("utf-8", errors="replace") for p in pieces[:n])
 
     def vec3(self, part: str) -> tuple[float, float, float]:
         return self.take("<3f", part)
 
-    def size_field(self, version: Version, part: str) -> None:
+    def ints(self, n: int, part: str) -> tuple[int, ...]:
+        if n == 0:
+            return ()
+        values = self.take(f"<{n}i", part)
+        return values if n > 1 else (values,)
+
+    def floats(self, n: int, part: str) -> tuple[float, ...]:
+        if n == 0:
+            return ()
+        values = self.take(f"<{n}f", part)
+        return values if n > 1 else (values,)
+
+    def vec3s(self, n: int, part: str) -> tuple[tuple[float, float, float], ...]:
+        """``n`` consecutive float32 triples (the count already checked)."""
+        if n == 0:
+            return ()
+        flat = self.take(f"<{3 * n}f", part)
+        return tuple(zip(flat[0::3], flat[1::3], flat[2::3], strict=True))
+
+    def counted(self, version: Version, part: str, item_size: int) -> int:
+        """A count of items, then (NatNet >= 4.1) the byte size of them all, both checked."""
+        n = self.count(f"{part} count", item_size)
         if has(version, "dataset_sizes"):
-            self.take("<i", f"{part} byte size")
+            size = self.byte_size(f"{part} byte size")
+            if n * item_size > size:
+                raise ProtocolError(
+                    f"{self.what}: {n} {part} of {item_size} or more bytes each do not fit their byte size {size} "
+                    f"(offset {self.offset - 4})"
+                )
+        return n
 
     def done(self) -> None:
         if self.offset != len(self.data):
-            raise ProtocolError(f"{self.what}: {len(self.data) - self.offset} bytes left over at offset {self.offset}")
+            raise ProtocolError(f"{self.what}: {self.left} bytes left over at offset {self.offset}")
 
 
 def _cstring(text: str) -> bytes:
@@ -259,8 +326,8 @@ class MarkerSetDescription:
     @classmethod
     def read(cls, cur: _In, version: Version) -> MarkerSetDescription:
         name = cur.cstring("marker set name")
-        count = cur.take("<i", "marker count")
-        return cls(name, tuple(cur.cstring("marker name") for _ in range(count)))
+        count = cur.count("marker count", 1)
+        return cls(name, cur.cstrings(count, "marker name"))
 
     def encode(self, version: Version) -> bytes:
         return (
@@ -278,6 +345,11 @@ class RigidBodyDescription:
     marker_labels: tuple[int, ...] = ()
     marker_names: tuple[str, ...] = ()
 
+    @staticmethod
+    def min_size(version: Version) -> int:
+        """Bytes of the smallest description: empty name, ids, offset (and marker count)."""
+        return 1 + 8 + 12 + (4 if has(version, "rigid_body_marker_positions") else 0)
+
     @classmethod
     def read(cls, cur: _In, version: Version) -> RigidBodyDescription:
         name = cur.cstring("rigid body name")
@@ -287,11 +359,12 @@ class RigidBodyDescription:
         labels: tuple = ()
         names: tuple = ()
         if has(version, "rigid_body_marker_positions"):
-            count = cur.take("<i", "rigid body marker count")
-            positions = tuple(cur.vec3("marker position") for _ in range(count))
-            labels = tuple(cur.take("<i", "marker label") for _ in range(count))
+            per_marker = 12 + 4 + (1 if has(version, "rigid_body_marker_names") else 0)
+            count = cur.count("rigid body marker count", per_marker)
+            positions = cur.vec3s(count, "marker positions")
+            labels = cur.ints(count, "marker labels")
             if has(version, "rigid_body_marker_names"):
-                names = tuple(cur.cstring("marker name") for _ in range(count))
+                names = cur.cstrings(count, "marker name")
         return cls(name, body_id, parent, offset, positions, labels, names)
 
     def encode(self, version: Version) -> bytes:
@@ -315,7 +388,8 @@ class SkeletonDescription:
     @classmethod
     def read(cls, cur: _In, version: Version) -> SkeletonDescription:
         name = cur.cstring("skeleton name")
-        skeleton_id, count = cur.take("<ii", "skeleton id and body count")
+        skeleton_id = cur.take("<i", "skeleton id")
+        count = cur.count("skeleton body count", RigidBodyDescription.min_size(version))
         return cls(name, skeleton_id, tuple(RigidBodyDescription.read(cur, version) for _ in range(count)))
 
     def encode(self, version: Version) -> bytes:
@@ -345,11 +419,11 @@ class ModelDefinitions:
     @classmethod
     def decode(cls, payload: bytes, version: Version) -> ModelDefinitions:
         cur = _In(payload, "model definitions")
-        count = cur.take("<i", "dataset count")
+        count = cur.count("dataset count", 8 if has(version, "dataset_sizes") else 4)
         datasets, skipped = [], 0
         for k in range(count):
             kind = cur.take("<i", f"type of dataset {k}")
-            size = cur.take("<i", f"byte size of dataset {k}") if has(version, "dataset_sizes") else None
+            size = cur.byte_size(f"byte size of dataset {k}") if has(version, "dataset_sizes") else None
             reader = _DESCRIPTIONS.get(kind)
             if reader is None:
                 if size is None:
@@ -391,14 +465,12 @@ class RigidBody:
     def tracking_valid(self) -> bool:
         return bool(self.params & 0x01)
 
+    SIZE = 38
+
     @classmethod
     def read(cls, cur: _In) -> RigidBody:
-        body_id = cur.take("<i", "rigid body id")
-        position = cur.vec3("rigid body position")
-        orientation = cur.take("<4f", "rigid body orientation")
-        mean_error = cur.take("<f", "rigid body mean error")
-        params = cur.take("<h", "rigid body params")
-        return cls(body_id, position, orientation, mean_error, params)
+        body_id, x, y, z, qx, qy, qz, qw, mean_error, params = cur.take("<i3f4ffh", "rigid body")
+        return cls(body_id, (x, y, z), (qx, qy, qz, qw), mean_error, params)
 
     def encode(self) -> bytes:
         return struct.pack("<i3f4ffh", self.body_id, *self.position, *self.orientation, self.mean_error, self.params)
@@ -424,12 +496,12 @@ class LabeledMarker:
     def occluded(self) -> bool:
         return bool(self.params & 0x01)
 
+    SIZE = 26
+
     @classmethod
     def read(cls, cur: _In) -> LabeledMarker:
-        marker_id = cur.take("<i", "labeled marker id")
-        position = cur.vec3("labeled marker position")
-        size, params, residual = cur.take("<fhf", "labeled marker size, params, residual")
-        return cls(marker_id, position, size, params, residual)
+        marker_id, x, y, z, size, params, residual = cur.take("<i3ffhf", "labeled marker")
+        return cls(marker_id, (x, y, z), size, params, residual)
 
     def encode(self) -> bytes:
         return struct.pack("<i3ffhf", self.marker_id, *self.position, self.size, self.params, self.residual)
@@ -444,11 +516,10 @@ class AnalogDevice:
 
     @classmethod
     def read(cls, cur: _In) -> AnalogDevice:
-        device_id, n_channels = cur.take("<ii", "device id and channel count")
+        device_id = cur.take("<i", "device id")
         channels = []
-        for _ in range(n_channels):
-            n = cur.take("<i", "channel sample count")
-            channels.append(tuple(cur.take("<f", "channel sample") for _ in range(n)))
+        for _ in range(cur.count("device channel count", 4)):
+            channels.append(cur.floats(cur.count("channel sample count", 4), "channel samples"))
         return cls(device_id, tuple(channels))
 
     def encode(self) -> bytes:
@@ -489,46 +560,30 @@ class FrameOfData:
         cur = _In(payload, f"NatNet {version[0]}.{version[1]} frame")
         frame_number = cur.take("<i", "frame number")
 
-        count = cur.take("<i", "marker set count")
-        cur.size_field(version, "marker sets")
         marker_sets = []
-        for _ in range(count):
+        for _ in range(cur.counted(version, "marker set", 1 + 4)):
             name = cur.cstring("marker set name")
-            n = cur.take("<i", "marker count")
-            marker_sets.append((name, tuple(cur.vec3("marker") for _ in range(n))))
+            marker_sets.append((name, cur.vec3s(cur.count("marker count", 12), "markers")))
 
-        count = cur.take("<i", "unlabeled marker count")
-        cur.size_field(version, "unlabeled markers")
-        unlabeled = tuple(cur.vec3("unlabeled marker") for _ in range(count))
+        unlabeled = cur.vec3s(cur.counted(version, "unlabeled marker", 12), "unlabeled markers")
+        bodies = tuple(RigidBody.read(cur) for _ in range(cur.counted(version, "rigid body", RigidBody.SIZE)))
 
-        count = cur.take("<i", "rigid body count")
-        cur.size_field(version, "rigid bodies")
-        bodies = tuple(RigidBody.read(cur) for _ in range(count))
-
-        count = cur.take("<i", "skeleton count")
-        cur.size_field(version, "skeletons")
         skeletons = []
-        for _ in range(count):
-            skeleton_id, n = cur.take("<ii", "skeleton id and body count")
+        for _ in range(cur.counted(version, "skeleton", 8)):
+            skeleton_id = cur.take("<i", "skeleton id")
+            n = cur.count("skeleton body count", RigidBody.SIZE)
             skeletons.append((skeleton_id, tuple(RigidBody.read(cur) for _ in range(n))))
 
         asset_count, assets_raw = 0, b""
         if has(version, "assets"):
-            asset_count = cur.take("<i", "asset count")
-            size = cur.take("<i", "assets byte size")
-            assets_raw = cur.raw(size, "assets")
+            asset_count = cur.count("asset count", 0)
+            assets_raw = cur.raw(cur.byte_size("assets byte size"), "assets")
 
-        count = cur.take("<i", "labeled marker count")
-        cur.size_field(version, "labeled markers")
-        labeled = tuple(LabeledMarker.read(cur) for _ in range(count))
-
-        count = cur.take("<i", "force plate count")
-        cur.size_field(version, "force plates")
-        plates = tuple(AnalogDevice.read(cur) for _ in range(count))
-
-        count = cur.take("<i", "device count")
-        cur.size_field(version, "devices")
-        devices = tuple(AnalogDevice.read(cur) for _ in range(count))
+        labeled = tuple(
+            LabeledMarker.read(cur) for _ in range(cur.counted(version, "labeled marker", LabeledMarker.SIZE))
+        )
+        plates = tuple(AnalogDevice.read(cur) for _ in range(cur.counted(version, "force plate", 8)))
+        devices = tuple(AnalogDevice.read(cur) for _ in range(cur.counted(version, "device", 8)))
 
         timecode, subframe = cur.take("<II", "timecode")
         timestamp = cur.take("<d", "timestamp")
