@@ -33,7 +33,7 @@ class LidarHardware:
 class NatNetHardware:
     server: str
     command_port: int
-    local_address: str
+    local_address: str | None  # None: the interface that routes to the server
     multicast_group: str | None
     up_axis: str
     robot_body: str
@@ -191,7 +191,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
     natnet = NatNetHardware(
         server=nn.text("server", expected="the Motive PC's address"),
         command_port=int(nn.number("command_port", "a UDP port (1-65535)", low=1, default=1510)),
-        local_address=nn.text("local_address", "0.0.0.0"),
+        local_address=nn.text("local_address", None, expected="an interface address (0.0.0.0: all) or no entry"),
         multicast_group=nn.text("multicast_group", None, expected="a multicast address or no entry for unicast"),
         up_axis=nn.choice("up_axis", ("y", "z"), "y"),
         robot_body=nn.text("robot_body", expected="the name of the robot's rigid body in Motive"),

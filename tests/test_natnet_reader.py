@@ -1,13 +1,16 @@
 """The NatNet reader against the Motive emulator: poses, versions, axes, faults, shutdown."""
 
+import dataclasses
 import math
+import socket
 import time
 
 import pytest
 
+from hilloc.devices.natnet import protocol as n
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.devices.natnet.protocol import SUPPORTED
-from hilloc.devices.natnet.reader import NatNetReader, floor_pose
+from hilloc.devices.natnet.reader import FrameSequence, NatNetReader, floor_pose, route_to
 from hilloc.simulation.scene import Scene
 
 
@@ -115,3 +118,116 @@ def test_bad_config_is_named():
         NatNetReader(("127.0.0.1", 1510), ("robot",), up_axis="x")
     with pytest.raises(ValueError, match="natnet.rigid_bodies is empty"):
         NatNetReader(("127.0.0.1", 1510), ())
+
+
+def test_binds_to_the_interface_that_routes_to_the_server_and_zero_on_request():
+    assert route_to("127.0.0.1", 1510) == "127.0.0.1"
+    _, reader, frames = run(seconds=0.4)
+    assert frames and reader.health().local_address == "127.0.0.1"
+    _, reader, frames = run(reader_kwargs={"local_address": "0.0.0.0"}, seconds=0.4)
+    assert frames and reader.health().local_address == "0.0.0.0"
+
+
+def test_frames_from_anyone_but_the_server_are_rejected():
+    forged = n.FrameOfData(
+        frame_number=10**6, rigid_bodies=(n.RigidBody(1, (9.0, 0.25, -9.0), (0.0, 0.0, 0.0, 1.0), 0.0, 1),)
+    )
+    datagram = n.packet(n.MessageId.FRAME_OF_DATA, forged.encode((3, 0)))
+
+    def third_socket(emulator, _):
+        (client,) = emulator._clients
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder:
+            for _ in range(20):
+                intruder.sendto(datagram, client)
+                time.sleep(0.01)
+        time.sleep(0.2)
+
+    emulator, reader, frames = run(seconds=0.4, during=third_socket)
+    h = reader.health()
+    assert h.rejected == 20 and h.last_rejected.startswith("127.0.0.1:")
+    assert all(f.body("robot").x_m != 9.0 for f in frames)
+    assert h.frames_missing == 0 and h.frames_out_of_sequence == 0
+    assert_matches_truth(emulator, frames)
+
+
+def test_replies_are_taken_from_the_server_only():
+    """A forged SERVER_INFO and MODEL_DEF from a third socket arrive first; the reader waits
+    for the server's own."""
+    real = NatNetEmulator(Scene()).model_definitions().encode((3, 0))
+    with (
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as server,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder,
+    ):
+        server.bind(("127.0.0.1", 0))
+        server.settimeout(2.0)
+        reader = NatNetReader(server.getsockname(), ("robot",), timeout_s=1.0).start()
+        try:
+            _, client = server.recvfrom(65536)  # CONNECT
+            fake = n.ServerInfo(n.Sender.make("Intruder", (9, 9, 0, 0), (3, 0, 0, 0)), 1, 1, False, "0.0.0.0")
+            intruder.sendto(n.packet(n.MessageId.SERVER_INFO, fake.encode()), client)
+            time.sleep(0.05)
+            info = n.ServerInfo(n.Sender.make("Motive", (2, 1, 0, 0), (3, 0, 0, 0)), 1, 1511, False, "0.0.0.0")
+            server.sendto(n.packet(n.MessageId.SERVER_INFO, info.encode()), client)
+            server.recvfrom(65536)  # REQUEST_MODEL_DEF
+            intruder.sendto(n.packet(n.MessageId.MODEL_DEF, b"garbage"), client)
+            time.sleep(0.05)
+            server.sendto(n.packet(n.MessageId.MODEL_DEF, real), client)
+            deadline = time.monotonic() + 2.0
+            while not reader.health().connected and time.monotonic() < deadline:
+                time.sleep(0.01)
+            h = reader.health()
+        finally:
+            reader.stop()
+    assert h.connected and h.server_name == "Motive" and h.rejected == 2 and h.malformed == 0
+
+
+class _FaultyPoses(NatNetEmulator):
+    """Every third frame's pose is NaN, every fifth has a zero quaternion."""
+
+    def frame(self, number, t, scene_time=None):
+        frame = super().frame(number, t, scene_time)
+        (body,) = frame.rigid_bodies
+        if number % 3 == 0:
+            body = dataclasses.replace(body, position=(math.nan, body.position[1], math.inf))
+        elif number % 5 == 0:
+            body = dataclasses.replace(body, orientation=(0.0, 0.0, 0.0, 0.0))
+        return dataclasses.replace(frame, rigid_bodies=(body,))
+
+
+def test_non_finite_and_non_rotation_poses_are_dropped_and_counted():
+    emulator = _FaultyPoses(Scene())
+    address = emulator.start()
+    reader = NatNetReader(address, ("robot",)).start()
+    time.sleep(0.6)
+    reader.stop()
+    emulator.close()
+    frames = drain(reader)
+    h = reader.health()
+    bodies = [f.body("robot") for f in frames if f.body("robot")]
+    assert bodies and all(math.isfinite(b.x_m) and math.isfinite(b.y_m) for b in bodies)
+    assert all(f.frame_number % 3 and f.frame_number % 5 for f in frames if f.body("robot"))
+    dropped = [f for f in frames if f.body("robot") is None]
+    assert dropped and h.poses_dropped == len(dropped)
+    assert all(f.frame_number % 3 == 0 or f.frame_number % 5 == 0 for f in dropped)
+
+
+def test_frames_missing_counts_forward_gaps_of_accepted_frames_only():
+    seq = FrameSequence()
+    t = 0.0
+    for number in (100, 101, 103, 104):  # one lost
+        t += 1 / 120
+        seq.accept(number, t)
+    assert (seq.missing, seq.out_of_sequence) == (1, 0)
+    # A corrupted number far ahead, then the stream goes on: nothing counted.
+    for number in (2**31 - 1, 105, 106):
+        t += 1 / 120
+        seq.accept(number, t)
+    assert (seq.missing, seq.out_of_sequence) == (1, 2)
+    # Backward jumps (a repeat, a restart) add nothing; counting resumes from there.
+    for number in (106, 50, 51, 53):
+        t += 1 / 120
+        seq.accept(number, t)
+    assert (seq.missing, seq.out_of_sequence) == (2, 4)
+    # After a real outage of 1 s, a jump of 120 frames is plausible and counted.
+    seq.accept(53 + 121, t + 1.0)
+    assert seq.missing == 2 + 120

@@ -15,6 +15,15 @@ If the server falls silent for ``timeout_s`` it connects again. Multicast:
 ``multicast_group`` joins the group on the data port for frames (commands still
 go unicast).
 
+Trust boundary: only the configured server speaks. Replies must come from its
+address and command port; unicast frames from its address and its command or data
+port (SERVER_INFO names the data port); multicast frames from its address. Anything
+else is counted (``rejected``, the last source in ``last_rejected``) and ignored, as
+are undecodable datagrams (``malformed``) and poses that are not finite or whose
+orientation is not a unit quaternion (``poses_dropped``). The sockets bind to the
+interface that routes to the server (loopback for a loopback server) unless
+``local_address`` names one; ``"0.0.0.0"`` binds every interface, on request only.
+
 Axes: Motive streams Y up by default, the floor being its X-Z plane; the lab's
 plane is x = X, y = -Z, and the heading is the yaw about +Y. With ``up_axis="z"``
 the plane is X-Y and the yaw is about +Z.
@@ -41,14 +50,67 @@ class NatNetError(RuntimeError):
 class NatNetHealth:
     connected: bool = False
     server_version: str | None = None
+    server_name: str | None = None
+    local_address: str | None = None  # the address the sockets are bound to
     packets: int = 0
     frames: int = 0
     frames_dropped: int = 0  # queue full
-    frames_missing: int = 0  # gaps in frame numbers (lost datagrams)
+    frames_missing: int = 0  # gaps in the frame numbers of accepted frames (lost datagrams)
+    frames_out_of_sequence: int = 0  # repeated, backward or implausibly far ahead: not counted as gaps
     malformed: int = 0
+    rejected: int = 0  # datagrams from anyone but the server
+    last_rejected: str | None = None  # "address:port" of the last of them
+    poses_dropped: int = 0  # non-finite positions, non-unit orientations
     connects: int = 0
     timeouts: int = 0
     last_error: str | None = None
+
+
+#: No Motive frame rate exceeds this (Hz): a frame number further ahead than this rate allows
+#: since the last accepted frame is a corrupted number, not lost frames.
+MAX_FRAME_RATE_HZ = 2000.0
+
+
+class FrameSequence:
+    """Counts the frames lost between accepted frames from their numbers, robustly: a number
+    at or behind the last one (a repeat, a restart, a corruption) or further ahead than
+    ``MAX_FRAME_RATE_HZ`` allows for the time elapsed re-bases the count and adds nothing."""
+
+    def __init__(self) -> None:
+        self.last: int | None = None
+        self.last_time_s = 0.0
+        self.missing = 0
+        self.out_of_sequence = 0
+
+    def accept(self, number: int, time_s: float) -> int:
+        """The frames missing before this one (0 for the first or an out-of-sequence one)."""
+        gap = 0
+        if self.last is not None:
+            ahead = number - self.last
+            plausible = math.ceil(max(0.0, time_s - self.last_time_s) * MAX_FRAME_RATE_HZ) + 1
+            if 1 <= ahead <= plausible:
+                gap = ahead - 1
+            else:
+                self.out_of_sequence += 1
+        self.last, self.last_time_s = number, time_s
+        self.missing += gap
+        return gap
+
+
+def route_to(host: str, port: int) -> str:
+    """The local address of the interface the system routes to ``host`` through (no packet is
+    sent: connecting a UDP socket only picks the route)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.connect((host, port))
+        return probe.getsockname()[0]
+
+
+def finite_pose(body: n.RigidBody) -> bool:
+    """A position and mean error that are numbers, and an orientation that is a rotation."""
+    values = (*body.position, *body.orientation, body.mean_error)
+    if not all(math.isfinite(v) for v in values):
+        return False
+    return abs(math.fsum(q * q for q in body.orientation) - 1.0) < 1e-3
 
 
 def floor_pose(position, orientation, up_axis: str) -> tuple[float, float, float, float]:
@@ -74,7 +136,7 @@ class NatNetReader(DeviceReader[MocapFrame]):
         rigid_bodies: tuple[str, ...],
         *,
         up_axis: str = "y",
-        local_address: str = "0.0.0.0",
+        local_address: str | None = None,
         multicast_group: str | None = None,
         data_port: int = 1511,
         queue_size: int = 256,
@@ -95,6 +157,8 @@ class NatNetReader(DeviceReader[MocapFrame]):
         self.timeout_s = timeout_s
         self.clock = clock
         self._names: dict[int, str] = {}
+        self._server_ip: str | None = None
+        self._frame_ports: set[int] = set()
 
     def _connect_and_read(self) -> None:
         sockets = self._open()
@@ -106,15 +170,21 @@ class NatNetReader(DeviceReader[MocapFrame]):
             self._count(connected=False)
 
     def _open(self) -> list[socket.socket]:
+        try:
+            self._server_ip = socket.gethostbyname(self.server[0])
+            local = self.local_address or route_to(self._server_ip, self.server[1])
+        except OSError as e:
+            raise NatNetError(f"NatNet server {self.server[0]}:{self.server[1]}: {e}") from e
+        self._count(local_address=local)
         command = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        command.bind((self.local_address, 0))
+        command.bind((local, 0))
         command.settimeout(0.05)
         sockets = [command]
         if self.multicast_group:
             data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             data.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             data.bind(("", self.data_port))
-            interface = socket.inet_aton(self.local_address if self.local_address != "0.0.0.0" else "0.0.0.0")
+            interface = socket.inet_aton(local)
             membership = struct.pack("4s4s", socket.inet_aton(self.multicast_group), interface)
             data.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
             data.settimeout(0.05)
@@ -126,11 +196,14 @@ class NatNetReader(DeviceReader[MocapFrame]):
         deadline = self.clock() + self.timeout_s
         while self.clock() < deadline and not self._stop.is_set():
             try:
-                datagram, _ = sock.recvfrom(65536)
+                datagram, source = sock.recvfrom(65536)
             except TimeoutError:
                 continue
             except OSError as e:  # e.g. ICMP port unreachable on a closed port
                 raise NatNetError(f"NatNet server {self.server[0]}:{self.server[1]}: {e}") from e
+            if source != (self._server_ip, self.server[1]):
+                self._reject(source)
+                continue
             try:
                 got, body = n.split_packet(datagram)
             except n.ProtocolError:
@@ -147,6 +220,7 @@ class NatNetReader(DeviceReader[MocapFrame]):
         hello = n.Sender.make("hilloc", (0, 1, 0, 0), (4, 1, 0, 0))
         info = n.ServerInfo.decode(self._request(command, n.MessageId.CONNECT, hello.encode(), n.MessageId.SERVER_INFO))
         version = info.sender.version
+        self._frame_ports = {self.server[1], info.data_port}
         if version not in n.SUPPORTED:
             raise NatNetError(
                 f"NatNet server {self.server[0]}:{self.server[1]} streams NatNet {version[0]}.{version[1]}; "
@@ -163,8 +237,9 @@ class NatNetReader(DeviceReader[MocapFrame]):
                 f"it has {', '.join(map(repr, sorted(described))) or 'no rigid bodies'}"
             )
         self._names = {described[name].body_id: name for name in self.rigid_bodies}
-        self._count(connected=True, connects=1, server_version=f"{version[0]}.{version[1]}")
-        last_frame = None
+        self._count(connected=True, connects=1, server_version=f"{version[0]}.{version[1]}",
+                    server_name=info.sender.name)  # fmt: skip
+        sequence = FrameSequence()
         last_data = last_keep_alive = self.clock()
         source = data or command
         while not self._stop.is_set():
@@ -176,11 +251,14 @@ class NatNetReader(DeviceReader[MocapFrame]):
                 self._count(timeouts=1)
                 raise NatNetError(f"NatNet server {self.server[0]}:{self.server[1]}: no frames for {self.timeout_s} s")
             try:
-                datagram, _ = source.recvfrom(65536)
+                datagram, sender = source.recvfrom(65536)
             except TimeoutError:
                 continue
             received = self.clock()
             self._count(packets=1)
+            if not self._from_server(sender, multicast=data is not None):
+                self._reject(sender)
+                continue
             try:
                 message, payload = n.split_packet(datagram)
                 if message != n.MessageId.FRAME_OF_DATA:
@@ -190,16 +268,26 @@ class NatNetReader(DeviceReader[MocapFrame]):
                 self._count(malformed=1, last_error=f"malformed frame: {e}")
                 continue
             last_data = received
-            if last_frame is not None and frame.frame_number > last_frame + 1:
-                self._count(frames_missing=frame.frame_number - last_frame - 1)
-            last_frame = frame.frame_number
+            before = sequence.out_of_sequence
+            self._count(frames_missing=sequence.accept(frame.frame_number, received),
+                        frames_out_of_sequence=sequence.out_of_sequence - before)  # fmt: skip
             self._emit(frame, received)
+
+    def _from_server(self, sender: tuple[str, int], multicast: bool) -> bool:
+        """Frames come from the server's address (and, in unicast, one of its ports)."""
+        return sender[0] == self._server_ip and (multicast or sender[1] in self._frame_ports)
+
+    def _reject(self, sender: tuple[str, int]) -> None:
+        self._count(rejected=1, last_rejected=f"{sender[0]}:{sender[1]}")
 
     def _emit(self, frame: n.FrameOfData, received: float) -> None:
         bodies = []
         for body in frame.rigid_bodies:
             name = self._names.get(body.body_id)
             if name is None:
+                continue
+            if not finite_pose(body):
+                self._count(poses_dropped=1)
                 continue
             x, y, heading, height = floor_pose(body.position, body.orientation, self.up_axis)
             bodies.append(
