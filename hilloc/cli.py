@@ -105,7 +105,9 @@ def _replay(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out) if args.out else log.with_name(log.stem + "-replay.rrd")
     try:
-        replay(log, out, args.hardware, args.calibration, out=sys.stdout)
+        replay(log, out, args.hardware, args.calibration, out=sys.stdout,
+               out_log=Path(args.out_log) if args.out_log else None,
+               summary_json=Path(args.summary_json) if args.summary_json else None)  # fmt: skip
     except (ConfigError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -118,6 +120,7 @@ def _calibrate(args: argparse.Namespace) -> int:
     from hilloc.calibration.fit import CalibrationError
     from hilloc.calibration.session import calibrate, check, write_report, write_toml
     from hilloc.config import ConfigError
+    from hilloc.live.recording import RecordingError
 
     try:
         if args.check:
@@ -142,7 +145,7 @@ def _calibrate(args: argparse.Namespace) -> int:
         write_report(report, data, fits)
         print(f"wrote {args.out} and the report {report} (open with `rerun {report}`)")
         return 0
-    except (CalibrationError, ConfigError) as e:
+    except (CalibrationError, ConfigError, RecordingError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
 
@@ -224,6 +227,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default=None, help="the .rrd to write (default: <log>-replay.rrd)")
     rep.add_argument("--hardware", default=None, help="override the hardware config recorded in the log")
     rep.add_argument("--calibration", default=None, help="override the calibration recorded in the log")
+    rep.add_argument("--out-log", default=None, metavar="OUT.mcap",
+                     help="also write a raw log: the input's channels and the recomputed /estimate/step")  # fmt: skip
+    rep.add_argument("--summary-json", default=None, metavar="FILE",
+                     help="write the summary as JSON (keys in docs/recording-format.md)")  # fmt: skip
     rep.set_defaults(handler=_replay)
 
     cal = commands.add_parser(

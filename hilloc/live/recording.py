@@ -11,6 +11,8 @@ how many bytes it could not read. Nothing here unpickles anything.
 from __future__ import annotations
 
 import json
+import math
+import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -19,7 +21,7 @@ from typing import IO, Any
 
 import numpy as np
 from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -115,62 +117,208 @@ class RecordingWriter:
         self._file.close()
 
 
+class RecordingError(ValueError):
+    """A raw log that does not hold what docs/recording-format.md says: one line naming the
+    file, the record's byte offset, the topic and the field."""
+
+
 @dataclass(frozen=True)
 class RecordedMessage:
     topic: str
     publish_time_s: float
-    payload: Any  # a LidarScan, MocapFrame, (lidar_id, [BarDetection]) or a dict
+    payload: Any  # a LidarScan, MocapFrame, (lidar_id, time_s, [BarDetection]) or a dict
+    offset: int = 0  # byte offset of the record (of its chunk, in a chunked file)
 
 
 @dataclass
 class ReadReport:
     messages: int = 0
     unreadable_bytes: int = 0
-    error: str | None = None
+    error: str | None = None  # why reading stopped before the end, if it did
+
+
+_MAGIC_BYTES = 8
 
 
 def read_recording(path: Path | str, report: ReadReport | None = None) -> Iterator[RecordedMessage]:
-    """The messages of a raw log in file order. A log cut short (the recorder was killed)
-    yields everything up to its last complete record and notes the rest in ``report``."""
+    """The messages of a raw log in file order, each validated against the format (a
+    ``RecordingError`` names what is wrong). A log cut short (the recorder was killed) yields
+    everything up to its last complete record and notes why it stopped in ``report``."""
     path = Path(path)
     report = report if report is not None else ReadReport()
     channels: dict[int, str] = {}
     size = path.stat().st_size
     with open(path, "rb") as f:
         reader = StreamReader(f, skip_magic=False)
+        start = end = _MAGIC_BYTES
         try:
             for record in reader.records:
+                position = f.tell()
+                if position != end:
+                    start, end = end, position
                 if isinstance(record, Channel):
                     channels[record.id] = record.topic
                 elif isinstance(record, Message):
                     topic = channels.get(record.channel_id)
                     if topic is None:
-                        raise McapError(f"message on unknown channel {record.channel_id}")
+                        raise RecordingError(f"{path}: byte {start}: message on channel {record.channel_id}, "
+                                             "which no channel record declared before it")  # fmt: skip
+                    payload = decode_message(topic, record.data, f"{path}: byte {start}: {topic}")
                     report.messages += 1
-                    yield RecordedMessage(topic, record.publish_time / 1e9, _decode(topic, record.data, path))
-                elif isinstance(record, Schema):
-                    continue
-        except (McapError, EOFError, ValueError) as e:
+                    yield RecordedMessage(topic, record.publish_time / 1e9, payload, start)
+        except RecordingError:
+            raise
+        except (McapError, EOFError, struct.error, ValueError) as e:
             position = f.tell()
-            report.unreadable_bytes = max(0, size - position)
-            report.error = f"{path}: stopped at byte {position} of {size}: {e}"
+            report.unreadable_bytes = max(0, size - end)
+            reason = (
+                "the file ends inside a record, with no footer (the recorder was stopped without closing it)"
+                if isinstance(e, EOFError) or position >= size
+                else f"a record that does not parse ({type(e).__name__}: {e})"
+            )
+            report.error = f"{path}: stopped at byte {end} of {size}: {reason}"
 
 
-def _decode(topic: str, data: bytes, path: Path) -> Any:
+# ----- validation: every field the format requires, with its type --------------------------
+def _fail(where: str, field: str, expected: str, got: Any) -> RecordingError:
+    shown = repr(got)
+    return RecordingError(f"{where}: field {field!r}: expected {expected}, got {shown[:60]}")
+
+
+def _get(m: dict, key: str, where: str) -> Any:
+    if key not in m:
+        raise RecordingError(f"{where}: field {key!r} is missing")
+    return m[key]
+
+
+def _text(m: dict, key: str, where: str) -> str:
+    value = _get(m, key, where)
+    if not isinstance(value, str):
+        raise _fail(where, key, "a string", value)
+    return value
+
+
+def _integer(m: dict, key: str, where: str, low: int | None = None) -> int:
+    value = _get(m, key, where)
+    if isinstance(value, bool) or not isinstance(value, int) or (low is not None and value < low):
+        raise _fail(where, key, "a whole number" + (f" >= {low}" if low is not None else ""), value)
+    return value
+
+
+def _flag(m: dict, key: str, where: str) -> bool:
+    value = _get(m, key, where)
+    if not isinstance(value, bool):
+        raise _fail(where, key, "true or false", value)
+    return value
+
+
+def _number(m: dict, key: str, where: str, finite: bool = True) -> float:
+    value = _get(m, key, where)
+    if isinstance(value, bool) or not isinstance(value, int | float) or (finite and not math.isfinite(value)):
+        raise _fail(where, key, "a finite number" if finite else "a number", value)
+    return float(value)
+
+
+def _array(m: dict, key: str, where: str, dtype, length: int | None = None) -> np.ndarray:
+    value = _get(m, key, where)
+    if not isinstance(value, list) or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value):
+        raise _fail(where, key, "a list of numbers", value)
+    out = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(out)):
+        raise _fail(where, key, "finite numbers", value)
+    if length is not None and len(out) != length:
+        raise _fail(where, key, f"{length} values, as many as angles_rad", f"{len(out)} values")
+    return out.astype(dtype)
+
+
+def _objects(m: dict, key: str, where: str) -> list[dict]:
+    value = _get(m, key, where)
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise _fail(where, key, "a list of objects", value)
+    return value
+
+
+def _wrapped(angles: np.ndarray) -> np.ndarray:
+    """Angles into (-pi, pi] (those already there are kept bit for bit)."""
+    outside = np.abs(angles) > math.pi
+    if outside.any():
+        angles = angles.copy()
+        angles[outside] = np.remainder(angles[outside] + math.pi, 2 * math.pi) - math.pi
+    return angles
+
+
+def _scan(m: dict, where: str) -> LidarScan:
+    angles = _array(m, "angles_rad", where, float)
+    return LidarScan(
+        lidar_id=_text(m, "lidar_id", where), serial=_text(m, "serial", where),
+        t_start_s=_number(m, "t_start_s", where), t_end_s=_number(m, "t_end_s", where),
+        wall_time_s=_number(m, "wall_time_s", where), angles_rad=_wrapped(angles),
+        ranges_m=_array(m, "ranges_m", where, float, len(angles)),
+        quality=_array(m, "quality", where, np.uint8, len(angles)),
+        sample_times_s=_array(m, "sample_times_s", where, float, len(angles)),
+    )  # fmt: skip
+
+
+def _mocap(m: dict, where: str) -> MocapFrame:
+    bodies = []
+    for k, b in enumerate(_objects(m, "bodies", where)):
+        at = f"{where}: bodies[{k}]"
+        # A pose may be NaN (Motive lost the body): the truth filter leaves it out, counted.
+        bodies.append(RigidBodyPose(
+            name=_text(b, "name", at), body_id=_integer(b, "body_id", at),
+            x_m=_number(b, "x_m", at, finite=False), y_m=_number(b, "y_m", at, finite=False),
+            heading_rad=_number(b, "heading_rad", at, finite=False), height_m=_number(b, "height_m", at, finite=False),
+            tracking_valid=_flag(b, "tracking_valid", at), mean_error_m=_number(b, "mean_error_m", at, finite=False),
+        ))  # fmt: skip
+    return MocapFrame(_integer(m, "frame_number", where), _number(m, "server_time_s", where, finite=False),
+                      _number(m, "t_received_s", where), _number(m, "wall_time_s", where), tuple(bodies))  # fmt: skip
+
+
+def _detections(m: dict, where: str) -> tuple[str, float, list[BarDetection]]:
+    lidar_id = _text(m, "lidar_id", where)
+    found = []
+    for k, d in enumerate(_objects(m, "detections", where)):
+        at = f"{where}: detections[{k}]"
+        found.append(BarDetection(lidar_id, _number(d, "bearing_rad", at), _number(d, "range_m", at),
+                                  _number(d, "time_s", at), _integer(d, "samples", at, low=1)))  # fmt: skip
+    return lidar_id, _number(m, "time_s", where), found
+
+
+def _config(m: dict, where: str) -> dict:
+    version = _integer(m, "format_version", where)
+    if version != FORMAT_VERSION:
+        raise _fail(where, "format_version", f"{FORMAT_VERSION} (the version this hilloc reads)", version)
+    _text(m, "hardware_toml", where)
+    _text(m, "calibration_toml", where)
+    if "sim" in m:
+        _flag(m, "sim", where)
+    return m
+
+
+def _step(m: dict, where: str) -> dict:
+    _integer(m, "step", where)
+    _text(m, "lidar_id", where)
+    _number(m, "time_s", where)
+    _flag(m, "ok", where)
+    return m
+
+
+def decode_message(topic: str, data: bytes, where: str) -> Any:
+    """One message's payload, validated; ``where`` starts every error ("file: byte N: topic")."""
     try:
         m = json.loads(data)
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: message on {topic} is not JSON: {e}") from e
-    if topic.endswith("/scan"):
-        return LidarScan(
-            lidar_id=m["lidar_id"], serial=m["serial"], t_start_s=m["t_start_s"], t_end_s=m["t_end_s"],
-            wall_time_s=m["wall_time_s"], angles_rad=np.asarray(m["angles_rad"], dtype=float),
-            ranges_m=np.asarray(m["ranges_m"], dtype=float), quality=np.asarray(m["quality"], dtype=np.uint8),
-            sample_times_s=np.asarray(m["sample_times_s"], dtype=float),
-        )  # fmt: skip
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RecordingError(f"{where}: not JSON: {e}") from None
+    if not isinstance(m, dict):
+        raise RecordingError(f"{where}: expected a JSON object, got {type(m).__name__}")
+    if topic == CONFIG_TOPIC:
+        return _config(m, where)
     if topic == MOCAP_TOPIC:
-        bodies = tuple(RigidBodyPose(**b) for b in m["bodies"])
-        return MocapFrame(m["frame_number"], m["server_time_s"], m["t_received_s"], m["wall_time_s"], bodies)
-    if topic.endswith("/detections"):
-        return m["lidar_id"], m["time_s"], [BarDetection(m["lidar_id"], **d) for d in m["detections"]]
+        return _mocap(m, where)
+    if topic == STEP_TOPIC:
+        return _step(m, where)
+    if topic.startswith("/lidar/") and topic.endswith("/scan"):
+        return _scan(m, where)
+    if topic.startswith("/lidar/") and topic.endswith("/detections"):
+        return _detections(m, where)
     return m

@@ -2,8 +2,13 @@
 
 Threads and queues: every reader has its own thread and bounded queue (newest kept);
 the estimator runs in the calling thread and hands results to two sink threads, the raw
-recorder and Rerun, each behind a bounded queue. A slow viewer or disk drops sink
+recorder and Rerun, each behind a bounded queue. Live, a slow viewer or disk drops sink
 messages (counted, shown in the summary), never stalls acquisition or estimation.
+Offline (replay), the sinks apply back-pressure instead: nothing is dropped.
+
+Ground truth is cleaned and judged by ``hilloc.evaluation.truth``: a step is *checked*
+when the truth decides it (its reachable set between the two truth frames around the
+step's time is all inside or all outside the set), *undecided* steps are counted apart.
 
 ``--sim``: the same code against the emulators of ``hilloc.devices`` (three RPLidar
 A1M8 on socket:// URLs, one Motive on UDP) watching one shared ``Scene``.
@@ -11,7 +16,7 @@ A1M8 on socket:// URLs, one Motive on UDP) watching one shared ``Scene``.
 
 from __future__ import annotations
 
-import bisect
+import json
 import math
 import queue
 import threading
@@ -27,9 +32,18 @@ from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
+from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame
 from hilloc.live.pipeline import LabPipeline, StepResult, containment
-from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, RecordingWriter, read_recording
+from hilloc.live.recording import (
+    CONFIG_TOPIC,
+    MOCAP_TOPIC,
+    STEP_TOPIC,
+    ReadReport,
+    RecordingError,
+    RecordingWriter,
+    read_recording,
+)
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
@@ -45,9 +59,16 @@ class Summary:
     """What a run did, printed at the end and returned for tests."""
 
     steps: int = 0
-    checked: int = 0
+    checked: int = 0  # steps the ground truth decides (see hilloc.evaluation.truth)
     marker_contained: int = 0
     body_contained: int = 0
+    marker_outside: int = 0  # proven violations
+    undecided: int = 0  # truth too sparse around the step to tell
+    unchecked: int = 0  # no truth frame on one side of the step
+    truth_inconsistent: int = 0  # two truth frames further apart than v_max allows
+    truth_lines: list[str] = field(default_factory=list)
+    empty_sets: int = 0
+    areas_m2: list[float] = field(default_factory=list)
     reinitializations: int = 0
     late_updates: int = 0
     too_late: int = 0
@@ -58,30 +79,65 @@ class Summary:
     log_path: Path | None = None
 
     def lines(self) -> list[str]:
-        lat = np.array(self.latencies_s) * 1000 if self.latencies_s else np.array([math.nan])
-        return [
+        out = [
             f"steps {self.steps}; checked against OptiTrack {self.checked}: marker inside {self.marker_contained}, "
-            f"robot disk inside {self.body_contained}",
-            f"empty-set re-initialisations {self.reinitializations}; late detections folded in {self.late_updates}, "
-            f"too late {self.too_late}; sink drops {self.sink_drops}",
-            f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
-            f"p99 {np.percentile(lat, 99):.1f} ms",
-            f"recording {self.rrd_path}; raw log {self.log_path}",
-        ] + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
+            f"robot disk inside {self.body_contained}, marker proven outside {self.marker_outside}",
+            f"not checked: {self.undecided} undecided (truth too sparse: the reachable set straddles the set's "
+            f"boundary), {self.unchecked} without truth on both sides, {self.truth_inconsistent} where the truth "
+            "moved faster than v_max",
+            *self.truth_lines,
+            f"empty sets {self.empty_sets}, re-initialisations {self.reinitializations}; late detections folded in "
+            f"{self.late_updates}, too late {self.too_late}; sink drops {self.sink_drops}",
+        ]
+        if self.latencies_s:
+            lat = np.array(self.latencies_s) * 1000
+            out.append(f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
+                       f"p99 {np.percentile(lat, 99):.1f} ms")  # fmt: skip
+        out.append(f"recording {self.rrd_path}" + (f"; raw log {self.log_path}" if self.log_path else ""))
+        return out + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
+
+    def as_json(self) -> dict:
+        """The replay summary contract (issue 10): exactly these keys."""
+        areas = np.array(self.areas_m2) if self.areas_m2 else np.array([math.nan])
+        return {
+            "steps": self.steps, "checked": self.checked, "contained": self.marker_contained,
+            "body_contained": self.body_contained, "empty_sets": self.empty_sets,
+            "reinitializations": self.reinitializations, "late_folded": self.late_updates,
+            "too_late": self.too_late,
+            "area_m2": {"mean": _number(np.mean(areas)), "median": _number(np.median(areas)),
+                        "p95": _number(np.percentile(areas, 95))},
+            "dropped": dict(self.sink_drops),
+        }  # fmt: skip
+
+
+def _number(value: float) -> float | None:
+    """JSON has no NaN: no value is null."""
+    return float(value) if math.isfinite(value) else None
 
 
 class _Worker:
-    """A sink behind a bounded queue in its own thread; drops (and counts) when full."""
+    """A sink behind a bounded queue in its own thread. Live it drops (and counts) when full;
+    with ``back_pressure`` (offline) ``put`` waits for room instead."""
 
-    def __init__(self, name: str, handle, size: int) -> None:
+    def __init__(self, name: str, handle, size: int, back_pressure: bool = False) -> None:
         self.queue: queue.Queue = queue.Queue(maxsize=size)
         self.handle = handle
+        self.back_pressure = back_pressure
         self.dropped = 0
         self.error: str | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     def put(self, item) -> None:
+        if self.back_pressure:
+            while self._thread.is_alive():
+                try:
+                    self.queue.put(item, timeout=0.5)
+                    return
+                except queue.Full:
+                    continue
+            self.dropped += 1  # the sink thread is gone: nothing can take it
+            return
         try:
             self.queue.put_nowait(item)
         except queue.Full:
@@ -100,34 +156,6 @@ class _Worker:
     def close(self, timeout_s: float = 30.0) -> None:
         self.queue.put(None)
         self._thread.join(timeout=timeout_s)
-
-
-class Truth:
-    """OptiTrack poses of one rigid body, interpolated to a time (None outside the data)."""
-
-    def __init__(self, body: str, max_gap_s: float = 0.1) -> None:
-        self.body = body
-        self.max_gap_s = max_gap_s
-        self.times: list[float] = []
-        self.xy: list[tuple[float, float]] = []
-
-    def add(self, frame: MocapFrame) -> None:
-        pose = frame.body(self.body)
-        if pose is None or not pose.tracking_valid or (self.times and frame.t_received_s <= self.times[-1]):
-            return
-        self.times.append(frame.t_received_s)
-        self.xy.append((pose.x_m, pose.y_m))
-
-    def at(self, t: float) -> tuple[float, float] | None:
-        k = bisect.bisect_left(self.times, t)
-        if k == 0 or k == len(self.times):
-            return None
-        t0, t1 = self.times[k - 1], self.times[k]
-        if t1 - t0 > self.max_gap_s:
-            return None
-        w = (t - t0) / (t1 - t0)
-        (x0, y0), (x1, y1) = self.xy[k - 1], self.xy[k]
-        return (x0 + w * (x1 - x0), y0 + w * (y1 - y0))
 
 
 def step_message(result: StepResult) -> dict:
@@ -151,17 +179,19 @@ class Session:
         recorder: RecordingWriter | None,
         viewer: str | None,
         detector: DetectorConfig | None,
+        offline: bool = False,
     ) -> None:
         from hilloc.live.rerun_sink import RerunSink  # rerun is heavy: imported where used
 
         self.hardware = hardware
+        self.max_speed_mps = calibration.max_speed_mps
         self.pipeline = LabPipeline(hardware, calibration, detector)
-        self.truth = Truth(hardware.natnet.robot_body)
+        self.truth = GroundTruth(hardware.natnet.robot_body)
         self.summary = Summary(rrd_path=rrd_path, log_path=recorder.path if recorder else None)
         self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer)
-        self.viewer_worker = _Worker("rerun-sink", self._log, 512)
+        self.viewer_worker = _Worker("rerun-sink", self._log, 512, back_pressure=offline)
         self.recorder = recorder
-        self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
+        self.recorder_worker = _Worker("recorder", self._record, 8192, back_pressure=offline) if recorder else None
         self.steps: list[dict] = []
         self.console = None  # a text stream to report empty-set events on, as they happen
         self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
@@ -189,19 +219,32 @@ class Session:
         self.truth.add(frame)
         self._resolve_checks()
 
-    def _resolve_checks(self) -> None:
-        """Check the steps whose time the ground truth now covers (it may arrive after them)."""
-        while self._pending and self.truth.times and self._pending[0].time_s <= self.truth.times[-1]:
+    def _resolve_checks(self, final: bool = False) -> None:
+        """Judge the steps whose time the ground truth now covers (it may arrive after them);
+        ``final``: no more truth comes, the rest are unchecked."""
+        s = self.summary
+        while self._pending and (final or (self.truth.latest_s is not None
+                                           and self._pending[0].time_s <= self.truth.latest_s)):  # fmt: skip
             result = self._pending.popleft()
-            truth_xy = self.truth.at(result.time_s)
-            if truth_xy is None:
+            state = result.state
+            verdict = judge(self.truth, result.time_s, state.markers[0], state.body, self.hardware.robot_radius_m,
+                            self.max_speed_mps)  # fmt: skip
+            if verdict is None:
+                s.unchecked += 1
                 continue
-            check = containment(result.state, truth_xy, self.hardware.robot_radius_m)
-            s = self.summary
+            if not verdict.consistent:
+                s.truth_inconsistent += 1
+                continue
+            if not verdict.decided:
+                s.undecided += 1
+                continue
             s.checked += 1
-            s.marker_contained += check.marker_inside
-            s.body_contained += check.body_inside
-            self.viewer_worker.put(("check", (result, check, truth_xy)))
+            s.marker_contained += verdict.marker == INSIDE
+            s.marker_outside += verdict.marker == OUTSIDE
+            s.body_contained += verdict.body == INSIDE
+            shown = containment(state, verdict.truth_xy, self.hardware.robot_radius_m)
+            shown = replace(shown, marker_inside=verdict.marker == INSIDE, body_inside=verdict.body == INSIDE)
+            self.viewer_worker.put(("check", (result, shown, verdict.truth_xy)))
 
     def scan(self, scan: LidarScan, arrived: float | None) -> StepResult | None:
         if self.recorder_worker:
@@ -212,7 +255,9 @@ class Session:
             self._step(result, arrived)
         return result
 
-    def detections(self, lidar_id: str, _time_s: float, detections) -> StepResult | None:
+    def detections(self, lidar_id: str, time_s: float, detections) -> StepResult | None:
+        if self.recorder_worker:
+            self.recorder_worker.put(("detections", (lidar_id, time_s, detections)))
         result = self.pipeline.fold(lidar_id, detections)
         if result is not None:
             self._step(result, None)
@@ -229,12 +274,16 @@ class Session:
         if self.recorder_worker:
             self.recorder_worker.put(("step", (message, result.time_s)))
         self.summary.steps += 1
+        self.summary.empty_sets += not result.status.ok
+        self.summary.areas_m2.append(result.state.markers[0].area)
         self.viewer_worker.put(("step", (result, arrived)))
         self._pending.append(result)
         self._resolve_checks()
 
     def close(self) -> Summary:
         s = self.summary
+        self._resolve_checks(final=True)
+        s.truth_lines = self.truth.counts.lines(self.hardware.natnet.robot_body)
         s.reinitializations = self.pipeline.reinitializations
         s.late_updates = self.pipeline.late_updates
         s.too_late = self.pipeline.too_late
@@ -360,47 +409,59 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
 
 
 def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
-           out=None) -> tuple[Summary, list[dict], list[dict], ReadReport]:  # fmt: skip
-    """Run the estimator offline over a raw log as fast as it goes; returns the summary, the
-    steps computed now, the steps the log recorded (if any) and the read report."""
+           out=None, out_log: Path | None = None,
+           summary_json: Path | None = None) -> tuple[Summary, list[dict], list[dict], ReadReport]:  # fmt: skip
+    """Run the estimator offline over a raw log as fast as it goes, in file order; returns the
+    summary, the steps computed now, the steps the log recorded (if any) and the read report.
+    ``out_log``: a raw log of the input's channels and the recomputed ``/estimate/step``;
+    ``summary_json``: ``Summary.as_json``. Offline, no sink drops anything."""
     report = ReadReport()
     messages = read_recording(log, report)
     first = next(messages, None)
     if first is None or first.topic != CONFIG_TOPIC:
-        raise ValueError(f"{log}: no config record at its start; not a hilloc raw log")
+        raise RecordingError(f"{log}: byte 8: the first message is not on {CONFIG_TOPIC}; not a hilloc raw log")
     config = first.payload
-    hardware = (
-        load_hardware(hardware_path) if hardware_path else load_hardware(f"{log}#hardware", config["hardware_toml"])
-    )
-    calibration = (
-        load_calibration(calibration_path, hardware)
-        if calibration_path
-        else load_calibration(f"{log}#calibration", hardware, config["calibration_toml"])
-    )
+    hardware_text = Path(hardware_path).read_text() if hardware_path else config["hardware_toml"]
+    calibration_text = Path(calibration_path).read_text() if calibration_path else config["calibration_toml"]
+    hardware = load_hardware(hardware_path or f"{log}#hardware", hardware_text)
+    calibration = load_calibration(calibration_path or f"{log}#calibration", hardware, calibration_text)
     detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if config.get("sim"):
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
-    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", None, None, detector)
+    recorder = None
+    if out_log is not None:
+        recorder = RecordingWriter(out_log)
+        extra = {k: v for k, v in config.items() if k not in ("format_version", "hardware_toml", "calibration_toml")}
+        recorder.config(hardware_text, calibration_text, {**extra, "replayed_from": str(log)})
+    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector, offline=True)
     recorded: list[dict] = []
     count = 0
-    for message in messages:
-        count += 1
-        if message.topic == MOCAP_TOPIC:
-            session.mocap(message.payload)
-        elif message.topic.endswith("/scan"):
-            session.scan(message.payload, None)
-        elif message.topic.endswith("/detections"):
-            session.detections(*message.payload)
-        elif message.topic == "/estimate/step":
-            recorded.append(message.payload)
-        if out and count % 500 == 0:
-            out.write(f"\rreplayed {count} messages, {session.summary.steps} steps")
-    summary = session.close()
+    try:
+        for message in messages:
+            count += 1
+            try:
+                if message.topic == MOCAP_TOPIC:
+                    session.mocap(message.payload)
+                elif message.topic.endswith("/scan"):
+                    session.scan(message.payload, None)
+                elif message.topic.endswith("/detections"):
+                    session.detections(*message.payload)
+                elif message.topic == STEP_TOPIC:
+                    recorded.append(message.payload)
+            except ValueError as e:  # e.g. a lidar the config does not name
+                raise RecordingError(f"{log}: byte {message.offset}: {message.topic}: field 'lidar_id': {e}") from None
+            if out and count % 500 == 0:
+                out.write(f"\rreplayed {count} messages, {session.summary.steps} steps")
+    finally:
+        summary = session.close()
+    if summary_json is not None:
+        Path(summary_json).parent.mkdir(parents=True, exist_ok=True)
+        Path(summary_json).write_text(json.dumps(summary.as_json(), indent=2) + "\n")
     if out:
         out.write(f"\rreplayed {count} messages, {summary.steps} steps\n")
         for line in summary.lines():
             out.write(line + "\n")
         if report.error:
-            out.write(f"warning: {report.error} ({report.unreadable_bytes} bytes unread)\n")
+            out.write(f"warning: {report.error}; {report.unreadable_bytes} bytes not read\n")
     return summary, session.steps, recorded, report
