@@ -60,20 +60,36 @@ class LidarFit:
 
 @dataclass(frozen=True)
 class TruthTrack:
-    """The robot's marker positions on the OptiTrack clock."""
+    """The robot's marker positions on the OptiTrack clock (frames already cleaned of
+    invalid and frozen ones). Between two frames, t0 + tau0 = t1 - tau1, the robot is within
+    v_max tau0 of the first and v_max tau1 of the second, so the interpolated position is
+    within ``reach`` = 2 v_max tau0 tau1 / (t1 - t0) (<= v_max (t1 - t0) / 2) of the true one.
+    Positions are used only where that is at most ``max_reach_m``: at 120 Hz everywhere, at
+    4 Hz near the frames. Without a speed bound (``max_speed_mps`` inf) only at the frames."""
 
     times: np.ndarray
     xy: np.ndarray
+    max_speed_mps: float = math.inf
+    max_reach_m: float = 0.005
+
+    def reach(self, t: np.ndarray) -> np.ndarray:
+        """How far the interpolated position can be from the true one at times t (inf outside)."""
+        t = np.asarray(t, dtype=float)
+        k = np.clip(np.searchsorted(self.times, t), 1, len(self.times) - 1)
+        t0, t1 = self.times[k - 1], self.times[k]
+        tau0, tau1 = np.clip(t - t0, 0, None), np.clip(t1 - t, 0, None)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            reach = np.where((tau0 == 0) | (tau1 == 0), 0.0, 2 * self.max_speed_mps * tau0 * tau1 / (t1 - t0))
+        return np.where((t < self.times[0]) | (t > self.times[-1]), np.inf, reach)
 
     def at(self, t: np.ndarray) -> np.ndarray:
-        """Positions at times t (NaN outside the track or across gaps over 0.1 s)."""
+        """Positions at times t (NaN outside the track or where ``reach`` > ``max_reach_m``)."""
         t = np.asarray(t, dtype=float)
         x = np.interp(t, self.times, self.xy[:, 0], left=np.nan, right=np.nan)
         y = np.interp(t, self.times, self.xy[:, 1], left=np.nan, right=np.nan)
-        k = np.clip(np.searchsorted(self.times, t), 1, len(self.times) - 1)
-        gap = self.times[k] - self.times[k - 1] > 0.1
-        x[gap] = np.nan
-        y[gap] = np.nan
+        far = self.reach(t) > self.max_reach_m
+        x[far] = np.nan
+        y[far] = np.nan
         return np.column_stack((x, y))
 
 
@@ -257,7 +273,10 @@ def calibrate_lidar(
             "the pose is not observable: drive it over most of the field"
         )
     std = np.sqrt(np.clip(np.diag(cov), 0, None))
-    bearing_errors, range_errors = np.abs(eb), np.abs(er)
+    # A residual can understate an error by the truth's reach at its time: the bounds add it.
+    reach = float(np.max(truth.reach(times - offset)[np.isfinite(at_assoc[:, 0])], initial=0.0))
+    bearing_errors = np.abs(eb) + np.arcsin(np.minimum(1.0, reach / r_true))
+    range_errors = np.abs(er) + reach
     trimmed = int(math.floor(trim_fraction * n))
     if trimmed:
         bearing_bound = float(np.sort(bearing_errors)[-trimmed - 1])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TextIO
 
@@ -13,6 +13,7 @@ import numpy as np
 from hilloc import __version__
 from hilloc.calibration.fit import CalibrationError, LidarFit, Samples, TruthTrack, calibrate_lidar, speed_bound
 from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
+from hilloc.evaluation.truth import TruthCounts, TruthFilter
 from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, read_recording
 from hilloc.perception.bar_detector import BackgroundModel, DetectorConfig, detect_bars
 
@@ -27,6 +28,17 @@ class Collected:
     truth: TruthTrack
     samples: dict[str, list[tuple[float, np.ndarray, np.ndarray]]]
     logs: list[str]
+    truth_counts: TruthCounts
+
+    def truth_lines(self) -> list[str]:
+        """What the ground truth held and what was left out, and why."""
+        lines = self.truth_counts.lines(self.hardware.natnet.robot_body)
+        gaps = np.diff(self.truth.times)
+        gaps = gaps[gaps < _LOG_SPACING_S / 2]
+        if len(gaps):
+            lines.append(f"ground truth frames {1000 * np.median(gaps):.1f} ms apart (median), "
+                         f"at most {1000 * gaps.max():.0f} ms")  # fmt: skip
+        return lines
 
 
 def collect(logs: list[Path], detector: DetectorConfig | None = None, background_scans: int = 10,
@@ -36,6 +48,7 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
     times: list[float] = []
     xy: list[tuple[float, float]] = []
     samples: dict[str, list] = {}
+    counts = TruthCounts()
     for k, log in enumerate(logs):
         if out:
             out.write(f"\r[{k + 1}/{len(logs)}] reading {log}")
@@ -56,10 +69,11 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
         shift = k * _LOG_SPACING_S
         backgrounds = {h.lidar_id: BackgroundModel(detector.bins) for h in hardware.lidars}
         had_truth = False
+        keep = TruthFilter(hardware.natnet.robot_body)
         for m in messages:
             if m.topic == MOCAP_TOPIC:
                 pose = m.payload.body(hardware.natnet.robot_body)
-                if pose is not None and pose.tracking_valid:
+                if keep.accept(m.payload.t_received_s, pose):
                     times.append(m.payload.t_received_s + shift)
                     xy.append((pose.x_m, pose.y_m))
                     had_truth = True
@@ -76,16 +90,18 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
                 lidar_id, _, found = m.payload
                 if found:
                     _add(samples, lidar_id, found, shift)
+        for name in ("kept", "invalid", "frozen", "out_of_order", "absent"):
+            setattr(counts, name, getattr(counts, name) + getattr(keep.counts, name))
         if not had_truth:
             raise CalibrationError(
-                f"{log}: no OptiTrack frames of rigid body {hardware.natnet.robot_body!r}: "
-                "calibration needs ground truth"
+                f"{log}: no OptiTrack frames of rigid body {hardware.natnet.robot_body!r} that are measurements "
+                f"({keep.counts.invalid} invalid, {keep.counts.frozen} frozen): calibration needs ground truth"
             )
     if out:
         out.write("\n")
     order = np.argsort(times, kind="stable")
     track = TruthTrack(np.asarray(times)[order], np.asarray(xy)[order])
-    return Collected(hardware, calibration, track, samples, [str(p) for p in logs])
+    return Collected(hardware, calibration, track, samples, [str(p) for p in logs], counts)
 
 
 def _add(samples, lidar_id, detections, shift) -> None:
@@ -98,17 +114,41 @@ def _add(samples, lidar_id, detections, shift) -> None:
 def calibrate(logs: list[Path], trim_fraction: float = 0.0, min_samples: int = 50,
               out: TextIO | None = None) -> tuple[Collected, list[LidarFit], float, float]:  # fmt: skip
     data = collect(logs, out=out)
+    v_max, jitter = speed_bound(data.truth)
+    data.truth = replace(data.truth, max_speed_mps=v_max)
+    for line in data.truth_lines():
+        if out:
+            out.write(line + "\n")
     fits = []
     for h in data.hardware.lidars:
         guess = data.calibration.lidar(h.lidar_id)
         if h.lidar_id not in data.samples:
             raise CalibrationError(f"{h.lidar_id}: no detections in {', '.join(data.logs)}")
+        _check_truth_reach(data, h.lidar_id, min_samples, out)
         fit = calibrate_lidar(Samples(h.lidar_id, data.samples[h.lidar_id]), data.truth,
                               (guess.x_m, guess.y_m, guess.heading_rad), min_samples=min_samples,
                               trim_fraction=trim_fraction)  # fmt: skip
         fits.append(fit)
-    v_max, jitter = speed_bound(data.truth)
     return data, fits, v_max, jitter
+
+
+def _check_truth_reach(data: Collected, lidar_id: str, min_samples: int, out: TextIO | None) -> None:
+    """How many of a lidar's scans the truth can be used for (over the clock offsets tried):
+    a position is used where the truth's reach is at most ``max_reach_m``; say so, and
+    refuse with that reason rather than a failed association when too few are."""
+    times = np.array([t for t, _, _ in data.samples[lidar_id]])
+    usable = max(int(np.isfinite(data.truth.at(times - o)[:, 0]).sum()) for o in np.arange(-0.3, 0.3001, 0.01))
+    track = data.truth
+    reason = (f"the truth known to within {1000 * track.max_reach_m:.0f} mm (v_max {track.max_speed_mps:.3f} m/s "
+              "times the time to the nearer truth frame)")  # fmt: skip
+    if out:
+        out.write(f"{lidar_id}: {usable} of {len(times)} scans with detections usable, {reason}; "
+                  f"{len(times) - usable} left out\n")  # fmt: skip
+    if usable < min_samples <= len(times):
+        raise CalibrationError(
+            f"{lidar_id}: only {usable} of {len(times)} scans with detections have {reason}, need {min_samples}: "
+            "the ground truth is too sparse for this log (record longer, or OptiTrack at a higher rate)"
+        )
 
 
 def write_toml(path: Path, data: Collected, fits: list[LidarFit], v_max: float, jitter: float,
@@ -153,6 +193,7 @@ def check(log: Path, calibration_path: Path, out: TextIO | None = None) -> dict[
     """The fraction of associated detections outside the calibration's bounds, per lidar."""
     data = collect([log])
     calibration = load_calibration(calibration_path, data.hardware)
+    data.truth = replace(data.truth, max_speed_mps=calibration.max_speed_mps)
     fractions = {}
     for h in data.hardware.lidars:
         c = calibration.lidar(h.lidar_id)

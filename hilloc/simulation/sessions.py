@@ -1,7 +1,9 @@
 """Recorded sessions made up from a known truth, for testing calibration (pure + one file).
 
 A detection-only raw log as a lab would record it: OptiTrack frames of the robot at 120 Hz
-(with millimetre-level jitter), and each lidar's detections of the bar at its scan rate with
+(with millimetre-level jitter; or sparse, ``truth_period_s`` apart as in a real export at
+~4 Hz; with ``frozen`` spans in which Motive repeats the last pose, as when it loses the
+body, then jumps), and each lidar's detections of the bar at its scan rate with
 noise drawn inside known bounds, optional clutter detections, and a clock offset between
 the lidars and OptiTrack. The config recorded with it carries the *nominal* poses, as a
 first guess; the true poses differ.
@@ -46,22 +48,34 @@ def write_detection_session(
     clutter_per_scan: float = 0.0,
     jitter_m: float = 0.0002,
     seed: int = 0,
+    truth_period_s: tuple[float, float] | None = None,
+    frozen: tuple[tuple[float, float], ...] = (),
 ) -> SessionTruth:
+    """``truth_period_s`` = (shortest, longest) time between truth frames, drawn uniformly
+    (default: 120 Hz); ``frozen`` = (start, duration) spans, seconds from the start."""
     rng = np.random.default_rng(seed)
     robot = lissajous((0.15, -0.65), (0.35, 0.25), max_speed_mps, period_s=30.0)
     writer = RecordingWriter(path)
     writer.config(hardware_toml, calibration_toml, {"session": path.stem, "sim": False})
     t0 = 1000.0
-    events = [(t0 + k / 120.0, "mocap", None) for k in range(int(duration_s * 120))]
+    if truth_period_s is None:
+        truth_times = [t0 + k / 120.0 for k in range(int(duration_s * 120))]
+    else:
+        truth_times = list(t0 + np.cumsum(rng.uniform(*truth_period_s, size=int(duration_s / truth_period_s[0]))))
+        truth_times = [t for t in truth_times if t < t0 + duration_s]
+    events = [(t, "mocap", None) for t in truth_times]
     for j, lidar_id in enumerate(true_poses):
         events += [(t0 + 0.05 * j + k / 5.5, "lidar", lidar_id) for k in range(int(duration_s * 5.5))]
     drawn_b = dict.fromkeys(true_poses, 0.0)
     drawn_r = dict.fromkeys(true_poses, 0.0)
+    body = None
     for number, (t, kind, lidar_id) in enumerate(sorted(events, key=lambda e: e[0])):
         p = robot(t)
         if kind == "mocap":
-            x, y = p.x + rng.normal(0, jitter_m), p.y + rng.normal(0, jitter_m)
-            body = RigidBodyPose("robot", 1, x, y, p.heading, 0.25, True, 0.0002)
+            lost = any(start <= t - t0 < start + span for start, span in frozen)
+            if not (lost and body):
+                x, y = p.x + rng.normal(0, jitter_m), p.y + rng.normal(0, jitter_m)
+                body = RigidBodyPose("robot", 1, x, y, p.heading, 0.25, True, 0.0002)
             writer.mocap(MocapFrame(number, t - t0, t, t, (body,)))
             continue
         pose = true_poses[lidar_id]
