@@ -150,6 +150,32 @@ def _calibrate(args: argparse.Namespace) -> int:
         return 2
 
 
+def _probe(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from hilloc.config import ConfigError, load_calibration, load_hardware
+    from hilloc.probe import NATNET, run_probe
+
+    try:
+        hardware = load_hardware(args.hardware)
+        calibration = load_calibration("calibration/lab.toml", hardware) if args.sim else None
+        known = [h.lidar_id for h in hardware.lidars] + [NATNET]
+        unknown = [name for name in args.only or () if name not in known]
+        if unknown:
+            raise ConfigError(f"--only: unknown device {', '.join(map(repr, unknown))}; configured: {', '.join(known)}")
+    except ConfigError as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+    result = run_probe(hardware, calibration, args.seconds, args.only, args.sim, out=sys.stdout)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result.as_json(), indent=2) + "\n")
+    for failure in result.failures():
+        print(f"hilloc probe: {failure}", file=sys.stderr)
+    return 1 if result.failures() else 0
+
+
 def _valet(args: argparse.Namespace) -> int:
     from hilloc.evaluation.valet import run_valet, summarize
 
@@ -251,6 +277,23 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--check", metavar="LOG", default=None, help="check --calibration against a held-out log")
     cal.add_argument("--calibration", default=None, help="with --check: the calibration to check")
     cal.set_defaults(handler=_calibrate)
+
+    probe = commands.add_parser(
+        "probe",
+        help="open every configured device and show what it delivers (the first thing to run on the lab PC)",
+        description="Open the lidars and the OptiTrack feed of the hardware file (or those named with --only) "
+        "for a few seconds and print, per lidar, its identity, health, rates, dropped bytes, background and bar "
+        "candidates, and for NatNet the server, each rigid body's frames, rate and last pose, and the datagrams "
+        "rejected. Exit 0 when every device delivered, 1 when one did not (named), 2 for a bad config.",
+    )
+    probe.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
+    probe.add_argument("--seconds", type=float, default=5.0, help="how long to listen (default: 5)")
+    probe.add_argument("--only", nargs="+", metavar="NAME", default=None,
+                       help="only these devices: lidar ids, and natnet for the OptiTrack feed")  # fmt: skip
+    probe.add_argument("--json", metavar="FILE", default=None, help="also write the figures as JSON")
+    probe.add_argument("--sim", action="store_true",
+                       help="probe the emulated lab instead (lidars at the poses of calibration/lab.toml)")  # fmt: skip
+    probe.set_defaults(handler=_probe)
 
     valet = commands.add_parser(
         "valet",

@@ -141,8 +141,11 @@ class NatNetReader(DeviceReader[MocapFrame]):
         data_port: int = 1511,
         queue_size: int = 256,
         timeout_s: float = 1.0,
+        every_body: bool = False,
         clock=time.monotonic,
     ) -> None:
+        """``rigid_bodies`` must all be streamed; ``every_body`` also emits the other rigid
+        bodies Motive describes (for ``hilloc probe``)."""
         if up_axis not in ("y", "z"):
             raise ValueError(f"natnet.up_axis must be 'y' or 'z', got {up_axis!r}")
         if not rigid_bodies:
@@ -155,6 +158,7 @@ class NatNetReader(DeviceReader[MocapFrame]):
         self.multicast_group = multicast_group
         self.data_port = data_port
         self.timeout_s = timeout_s
+        self.every_body = every_body
         self.clock = clock
         self._names: dict[int, str] = {}
         self._server_ip: str | None = None
@@ -236,7 +240,8 @@ class NatNetReader(DeviceReader[MocapFrame]):
                 f"natnet.rigid_bodies: {', '.join(map(repr, missing))} not streamed by Motive; "
                 f"it has {', '.join(map(repr, sorted(described))) or 'no rigid bodies'}"
             )
-        self._names = {described[name].body_id: name for name in self.rigid_bodies}
+        wanted = described if self.every_body else self.rigid_bodies
+        self._names = {described[name].body_id: name for name in wanted}
         self._count(connected=True, connects=1, server_version=f"{version[0]}.{version[1]}",
                     server_name=info.sender.name)  # fmt: skip
         sequence = FrameSequence()
