@@ -20,7 +20,7 @@ LIDAR_KEYS = {"port", "model", "firmware", "serial", "health", "scan_mode", "rev
 
 def test_probe_of_the_emulated_lab(tmp_path, capsys):
     out = tmp_path / "probe.json"
-    assert main(["probe", "--sim", "--seconds", "3", "--json", str(out)]) == 0
+    assert main(["probe", "--sim", "--seconds", "4", "--json", str(out)]) == 0
     printed = capsys.readouterr().out
     assert "lidars" in printed and "OptiTrack (NatNet)" in printed and "rigid bodies" in printed
     figures = json.loads(out.read_text())
@@ -31,7 +31,8 @@ def test_probe_of_the_emulated_lab(tmp_path, capsys):
         assert lidar["serial"] == f"{k + 1:02X}" * 16 and lidar["scan_mode"] == "standard"
         assert 5.0 < lidar["revolutions_per_s"] < 6.0 and 1800 < lidar["samples_per_s"] < 2200
         assert lidar["dropped_bytes"] == 0 and lidar["background_learned"] is True
-        assert 0.5 <= lidar["bar_candidates_per_scan"] <= 3  # the bar, now and then a leg of the scene
+        assert 0 <= lidar["bar_candidates_per_scan"] <= 3  # the bar (when not hidden), now and then a leg
+    assert max(lidar["bar_candidates_per_scan"] for lidar in figures["lidars"].values()) >= 0.5
     natnet = figures["natnet"]
     assert set(natnet) == {"server_version", "bodies", "rejected"}
     assert natnet["server_version"] == "3.0" and natnet["rejected"] == 0
