@@ -7,18 +7,8 @@ import pytest
 
 from hilloc.devices.natnet import protocol as n
 
-
-def _find_data() -> Path:
-    """shared/testdata lies beside the repository (as on the lab's machines and in CI)."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        candidate = parent / "shared" / "testdata" / "natnet-motive2.1"
-        if candidate.is_dir():
-            return candidate
-    return here.parents[2] / "shared" / "testdata" / "natnet-motive2.1"
-
-
-DATA = _find_data()
+#: Real Motive 2.1 datagrams (BSD-3, see LICENSE.python_natnet there), bytes as captured.
+DATA = Path(__file__).parent / "data" / "natnet-motive2.1"
 V3 = (3, 0)
 
 
@@ -157,7 +147,7 @@ def test_sizes_make_4_1_frames_longer_than_4_0():
 
 def test_malformed_packets_name_the_offset():
     raw, _, payload = load("mocapframe_packet_v3.bin")
-    with pytest.raises(n.ProtocolError, match=r"rigid body orientation needs 16 bytes at offset \d+"):
+    with pytest.raises(n.ProtocolError, match=r"rigid body count 1 at offset 72 does not fit the 24 bytes left"):
         n.FrameOfData.decode(payload[:100], V3)
     with pytest.raises(n.ProtocolError, match="header says 332 payload bytes, 331 arrived"):
         n.split_packet(raw[:-1])
