@@ -92,7 +92,9 @@ def test_frozen_truth_does_not_inflate_v_max(tmp_path, capsys):
     write_detection_session(path, HARDWARE, CALIBRATION, TRUE, BEARING, RANGE, duration_s=60, seed=2,
                             frozen=((20.0, 2.9), (40.0, 1.0)))  # fmt: skip
     _, _, v_max, _ = calibrate([path], out=sys.stdout)
-    assert v_max < 0.12
+    # Sound for every dt, v_max carries OptiTrack's frame-to-frame jitter (~2.3x the 0.1 m/s
+    # drive, tests/test_calibration.py); a freeze kept in would add its jump on top.
+    assert v_max < 0.3
     frozen = int(re.search(r"(\d+) frozen repeats", capsys.readouterr().out).group(1))
     assert 460 < frozen < 470  # 2.9 s and 1.0 s at 120 Hz, less the first frame of each
     # Kept, the 2.9 s freeze and its ~0.29 m jump read as ~0.8 m/s.
