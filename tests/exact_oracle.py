@@ -145,3 +145,18 @@ def _in_exact_sector(mp, point, cx, cy, lo, hi, t0, w) -> bool:
     if offset < 0:
         offset += 2 * mp.pi
     return offset <= w or w >= 2 * mp.pi
+
+
+def direction_in_arc(dx, dy, arc: Arc) -> bool:
+    """Whether the direction of the exact (rational) vector (dx, dy) lies in the arc,
+    decided at 60 digits (the arc's float end points are exact)."""
+    mp = mpmath.mp.clone()
+    mp.dps = 60
+    if arc.is_full:
+        return True
+    x, y = Fraction(dx), Fraction(dy)
+    angle = mp.atan2(mp.mpf(y.numerator) / y.denominator, mp.mpf(x.numerator) / x.denominator)
+    offset = mp.fmod(angle - mp.mpf(arc.start), 2 * mp.pi)
+    if offset < 0:
+        offset += 2 * mp.pi
+    return offset <= mp.mpf(arc.width)

@@ -51,7 +51,7 @@ def test_hull_contains_every_arc(arc_list):
 def test_hull_picks_the_short_way_round():
     a = Arc.around(math.radians(175), 0.01)
     b = Arc.around(math.radians(-175), 0.01)
-    h = a.hull(b)
+    h = hull_of_arcs([a, b])
     assert h.width < math.radians(10) + 0.02 + 1e-12
     assert math.pi in h and 0.0 not in h
 

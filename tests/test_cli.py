@@ -3,14 +3,15 @@
 import subprocess
 import sys
 
+import pytest
+
 from hilloc.cli import main
 
 
 def test_help_lists_the_commands(capsys):
-    try:
+    with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
-    except SystemExit as e:
-        assert e.code == 0
+    assert exit_info.value.code == 0
     out = capsys.readouterr().out
     assert "simulate" in out
 
@@ -25,10 +26,9 @@ def test_simulate_prints_containment_and_sizes(capsys):
 
 
 def test_bad_argument_is_a_clear_error(capsys):
-    try:
+    with pytest.raises(SystemExit) as exit_info:
         main(["simulate", "--steps", "-3"])
-    except SystemExit as e:
-        assert e.code == 2
+    assert exit_info.value.code == 2
     assert "expected a positive whole number, got -3" in capsys.readouterr().err
 
 

@@ -1,9 +1,10 @@
 """Interval arithmetic contains the exact image of every point of its operands."""
 
 import math
+from fractions import Fraction
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hilloc.geometry import Interval
@@ -19,6 +20,31 @@ def intervals_with_point(draw, lo=-1e3, hi=1e3):
     lo_, hi_ = min(a, b), max(a, b)
     t = draw(st.floats(0, 1))
     return Interval(lo_, hi_), min(hi_, max(lo_, lo_ + t * (hi_ - lo_)))
+
+
+@settings(max_examples=300)
+@given(intervals_with_point(), intervals_with_point())
+def test_arithmetic_contains_the_exact_results(xa, yb):
+    """Decided in rationals: the exact sum, difference, product and quotient of two floats
+    of the operands lie in the computed interval (removing the outward rounding fails)."""
+    (x, a), (y, b) = xa, yb
+    fa, fb = Fraction(a), Fraction(b)
+    results = [(fa + fb, x + y), (fa - fb, x - y), (fa * fb, x * y)]
+    if not (y.lo <= 0 <= y.hi):
+        results.append((fa / fb, x / y))
+    for exact, got in results:
+        assert got.lo == -math.inf or Fraction(got.lo) <= exact
+        assert got.hi == math.inf or exact <= Fraction(got.hi)
+
+
+def test_sums_that_round_are_widened():
+    """0.1 + 0.2 rounds: the exact sum of the two floats must be strictly inside."""
+    s = Interval.point(0.1) + Interval.point(0.2)
+    assert Fraction(s.lo) < Fraction(0.1) + Fraction(0.2) < Fraction(s.hi)
+    p = Interval.point(0.1) * Interval.point(3.0)
+    assert Fraction(p.lo) < Fraction(0.1) * 3 < Fraction(p.hi)
+    q = Interval.point(1.0) / Interval.point(3.0)
+    assert Fraction(q.lo) < Fraction(1, 3) < Fraction(q.hi)
 
 
 @given(intervals_with_point(), intervals_with_point())
@@ -38,19 +64,6 @@ def test_trigonometry_contains_pointwise_results(xa):
     assert math.cos(a) in iv.cos(x)
 
 
-@given(intervals_with_point(0, 1e3))
-def test_sqrt_and_square(xa):
-    x, a = xa
-    assert math.sqrt(a) in iv.sqrt(x)
-    assert a * a in iv.square(x)
-
-
-@given(intervals_with_point(-1.5, 1.5))
-def test_tan(xa):
-    x, a = xa
-    assert math.tan(a) in iv.tan(x)
-
-
 def test_trig_extrema_are_found_inside_the_interval():
     assert iv.cos(Interval(-0.1, 0.1)).hi == 1.0
     assert iv.sin(Interval(1.5, 1.7)).hi == 1.0
@@ -67,7 +80,3 @@ def test_rounding_is_outward():
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="lo <= hi"):
         Interval(1.0, 0.0)
-    with pytest.raises(ValueError, match="negative"):
-        iv.sqrt(Interval(-2.0, -1.0))
-    with pytest.raises(ValueError, match="tan"):
-        iv.tan(Interval(0.0, 2.0))

@@ -146,11 +146,10 @@ def test_bicycle_propagation_contains_the_discrete_model(case):
     moved, arc = motion.propagate(markers, Arc.around(heading, heading_half), dt, (v_hat, delta_hat))
     after = bicycle_step(pose, v_hat + t_v * e_v, delta_hat + t_d * e_d, dt, wheelbase)
     # The true marker moved by exactly the displacement; the set grew by the displacement box.
-    for p, m, before in zip(moved, offsets, (pose.point(m) for m in offsets), strict=True):
-        shifted = after.point(m)
-        # The point inside the old set that moved is `before`; the new set must contain its image.
-        assert p.contains(shifted, tol=1e-12), (m, shifted)
-        assert p.contains(before, tol=0.2 + abs(v_hat) * dt + e_v * dt + 10)  # sanity: same neighbourhood
+    assert len(moved) == len(offsets)
+    for p, m in zip(moved, offsets, strict=True):
+        # The true marker was inside the old set; the new set must contain where it moved (exactly).
+        assert p.contains(after.point(m)), m
     assert after.heading in arc
 
 

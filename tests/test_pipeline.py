@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from hilloc.config import load_calibration, load_hardware
-from hilloc.live.pipeline import LabPipeline, containment
+from hilloc.evaluation.containment import containment
+from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation import lab
 from hilloc.simulation.scans import simulate_scan

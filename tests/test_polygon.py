@@ -241,6 +241,19 @@ def test_bearing_range_contains_every_direction(pair, seed):
             assert math.atan2(y, x) in arc
 
 
+@settings(max_examples=200)
+@given(cloud_pairs())
+def test_bearing_range_contains_the_exact_directions(pair):
+    """Every exact vertex difference's direction is in the arc, decided at 60 digits; at 1e7 m
+    the float differences of nearby sets carry direction errors of ~1e-6 rad."""
+    p, q = ConvexPolygon(pair[0]), ConvexPolygon(pair[1])
+    arc = bearing_range(p, q)
+    for (ux, uy) in map(exact.rational, p.points):
+        for (wx, wy) in map(exact.rational, q.points):
+            if (wx, wy) != (ux, uy):
+                assert exact.direction_in_arc(wx - ux, wy - uy, arc)
+
+
 def test_bearing_range_with_coincident_centroids_is_full():
     """Issue 9, hole 3: a point sensor at the centre of a field (centroids coincide)."""
     field = ConvexPolygon.box(-1.0, -1.0, 1.0, 1.0)

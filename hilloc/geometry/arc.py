@@ -71,10 +71,6 @@ class Arc:
         """End angle, unwrapped: ``start + width`` (may exceed pi)."""
         return self.start + self.width
 
-    @property
-    def mid(self) -> float:
-        return wrap(self.start + 0.5 * self.width)
-
     def __contains__(self, angle: float) -> bool:
         if self.is_full:
             return True
@@ -123,10 +119,6 @@ class Arc:
         if not parts:
             return None
         return hull_of_arcs(parts) if len(parts) > 1 else parts[0]
-
-    def hull(self, other: Arc) -> Arc:
-        """The smallest arc containing both arcs."""
-        return hull_of_arcs([self, other])
 
     def cos(self) -> Interval:
         return FULL_RANGE if self.is_full else iv.cos(self.as_interval())

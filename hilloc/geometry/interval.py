@@ -3,7 +3,7 @@
 Every operation returns an interval that contains the exact image of its
 operands: endpoints computed in float64 are pushed one ulp outward after each
 arithmetic operation, and a few ulps outward after each libm call (glibc's
-sin, cos, atan2 and sqrt are accurate to within one ulp). This is what lets
+sin and cos are accurate to within one ulp). This is what lets
 the kinematic bounds of Li et al. 2023 eq. (4) and (6) be evaluated soundly.
 """
 
@@ -55,19 +55,12 @@ class Interval:
     def width(self) -> float:
         return _up(self.hi - self.lo)
 
-    @property
-    def mid(self) -> float:
-        return 0.5 * (self.lo + self.hi)
-
     def __contains__(self, x: float) -> bool:
         return self.lo <= x <= self.hi
 
     def intersection(self, other: Interval) -> Interval | None:
         lo, hi = max(self.lo, other.lo), min(self.hi, other.hi)
         return Interval(lo, hi) if lo <= hi else None
-
-    def hull(self, other: Interval) -> Interval:
-        return Interval(min(self.lo, other.lo), max(self.hi, other.hi))
 
     def __neg__(self) -> Interval:
         return Interval(-self.hi, -self.lo)
@@ -114,22 +107,6 @@ def _as_interval(x: Interval | float) -> Interval:
     return x if isinstance(x, Interval) else Interval(float(x), float(x))
 
 
-def sqrt(x: Interval) -> Interval:
-    """Square root over the non-negative part of x (x must meet [0, inf))."""
-    if x.hi < 0:
-        raise ValueError(f"sqrt of a negative interval {x}")
-    lo = max(x.lo, 0.0)
-    return Interval(max(0.0, _down(math.sqrt(lo), _LIBM_ULPS)), _up(math.sqrt(x.hi), _LIBM_ULPS))
-
-
-def square(x: Interval) -> Interval:
-    """x^2, tighter than x * x because both factors are the same number."""
-    a, b = abs(x.lo), abs(x.hi)
-    hi = _up(max(a, b) * max(a, b))
-    lo = 0.0 if x.lo <= 0.0 <= x.hi else _down(min(a, b) * min(a, b))
-    return Interval(lo, hi)
-
-
 def cos(x: Interval) -> Interval:
     """Range of cos over x, found from the endpoints and the extrema k*pi inside."""
     return _periodic_range(math.cos, x, phase=0.0)
@@ -158,10 +135,3 @@ def _periodic_range(func, x: Interval, phase: float) -> Interval:
             else:
                 lo = -1.0
     return Interval(max(-1.0, _down(lo, _LIBM_ULPS)), min(1.0, _up(hi, _LIBM_ULPS)))
-
-
-def tan(x: Interval) -> Interval:
-    """tan over x; x must lie inside one branch (-pi/2, pi/2)."""
-    if not (-math.pi / 2 < x.lo and x.hi < math.pi / 2):
-        raise ValueError(f"tan needs an interval inside (-pi/2, pi/2), got {x}")
-    return Interval(_down(math.tan(x.lo), _LIBM_ULPS), _up(math.tan(x.hi), _LIBM_ULPS))

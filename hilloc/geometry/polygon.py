@@ -472,8 +472,10 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     dmin = math.sqrt(d2min)
     if dmin <= 16 * tol or hi - lo >= math.pi - 1e-9:
         return FULL_CIRCLE
-    # The direction of a difference of length d is known to ~tol/d: widen by that, and by ulps.
-    margin = 8 * tol / dmin + 1e-15
+    # Vertex differences of nearby floats are exact (Sterbenz), else relatively within 1 ulp;
+    # the angles carry a few ulps of pi from atan2, the products and the sum. Widen by the
+    # relative part (tol / d, far above the differences' error) and 16 ulps of pi.
+    margin = 8 * tol / dmin + 16 * _EPS * 2 * math.pi
     ref = atan2(ry, rx)
     return Arc.from_bounds(ref + lo - margin, ref + hi + margin)
 

@@ -53,44 +53,9 @@ class StepResult:
     state: LocalizerState
 
 
-@dataclass(frozen=True)
-class Containment:
-    """The check against ground truth at one step."""
-
-    marker_inside: bool
-    body_inside: bool
-    marker_set_area_m2: float
-    boundary_distance_m: float  # from the true marker to the set's boundary (< 0: outside)
-
-
-def containment(state: LocalizerState, truth_xy: tuple[float, float], robot_radius_m: float) -> Containment:
-    """Is the true marker inside P_1 and the true robot disk inside P_xy?"""
-    marker = state.markers[0]
-    return Containment(
-        marker_inside=marker.contains(truth_xy),
-        body_inside=state.body.contains_disk(truth_xy, robot_radius_m),
-        marker_set_area_m2=marker.area,
-        boundary_distance_m=_signed_distance(marker, truth_xy),
-    )
-
-
 def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
     """v_max * dt, rounded up (0 for dt = 0)."""
     return math.nextafter(v_max_mps * dt_s, math.inf) if dt_s > 0 else 0.0
-
-
-def _signed_distance(polygon: ConvexPolygon, point: tuple[float, float]) -> float:
-    pts = polygon.points
-    n = len(pts)
-    if n < 3:
-        return -math.inf
-    x, y = point
-    inside = math.inf
-    for k in range(n):
-        (ax, ay), (bx, by) = pts[k], pts[(k + 1) % n]
-        ex, ey = bx - ax, by - ay
-        inside = min(inside, (ex * (y - ay) - ey * (x - ax)) / math.hypot(ex, ey))
-    return inside
 
 
 class LabPipeline:

@@ -23,9 +23,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from hilloc.config import Calibration, Hardware
+from hilloc.evaluation.containment import Containment
 from hilloc.frames import LidarScan
 from hilloc.geometry import ConvexPolygon
-from hilloc.live.pipeline import Containment, StepResult
+from hilloc.live.pipeline import StepResult
 
 
 def _loop(polygon: ConvexPolygon) -> np.ndarray:

@@ -32,9 +32,10 @@ from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
+from hilloc.evaluation.containment import containment
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame
-from hilloc.live.pipeline import LabPipeline, StepResult, containment
+from hilloc.live.pipeline import LabPipeline, StepResult
 from hilloc.live.recording import (
     CONFIG_TOPIC,
     MOCAP_TOPIC,
