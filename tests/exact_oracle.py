@@ -14,10 +14,16 @@ from collections.abc import Iterable, Sequence
 from fractions import Fraction
 
 import mpmath
+from hypothesis import settings
 
 from hilloc.geometry import Arc, ConvexPolygon
 
 RPoint = tuple[Fraction, Fraction]
+
+
+def examples(n: int) -> int:
+    """A property's example count: ``n`` in CI, the profile's (5000) when it asks for more."""
+    return max(n, settings().max_examples)
 
 
 def rational(p: Sequence[float]) -> RPoint:

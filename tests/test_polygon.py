@@ -67,7 +67,7 @@ def test_oracle_can_fail():
     assert not exact.is_strictly_convex_ccw(dented)
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(adversarial_clouds())
 def test_hull_is_exact_convex_and_contains_its_points(points):
     p = ConvexPolygon(points)
@@ -76,7 +76,7 @@ def test_hull_is_exact_convex_and_contains_its_points(points):
     assert set(p.points) <= set(points)
 
 
-@settings(max_examples=300)
+@settings(max_examples=exact.examples(300))
 @given(cloud_pairs())
 def test_intersection_contains_the_exact_intersection(pair):
     p, q = ConvexPolygon(pair[0]), ConvexPolygon(pair[1])
@@ -90,7 +90,7 @@ def test_intersection_contains_the_exact_intersection(pair):
             assert exact.contains_all(ours, [v for v in a.points if exact.contains(b, v)])
 
 
-@settings(max_examples=300)
+@settings(max_examples=exact.examples(300))
 @given(cloud_pairs())
 def test_minkowski_contains_every_vertex_sum(pair):
     p, q = ConvexPolygon(pair[0]), ConvexPolygon(pair[1])
@@ -171,7 +171,7 @@ def sectors(draw):
     return centre, r_min, r_max, Arc.from_bounds(start, start + width), step
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(sectors())
 def test_annular_sector_contains_the_curved_set(sector):
     """Points of the exact (annular) sector, boundary included, lie in the polygon, exactly."""
@@ -222,7 +222,7 @@ def test_box_is_widened_by_the_guard_at_any_scale():
         assert box.bounds[0] < x and box.bounds[0] >= x - 2 * GUARD - 1e-7
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(cloud_pairs(), st.integers(0, 2**31))
 def test_bearing_range_contains_every_direction(pair, seed):
     """Every direction between the two sets, from exact vertex differences and interior points."""
@@ -241,7 +241,7 @@ def test_bearing_range_contains_every_direction(pair, seed):
             assert math.atan2(y, x) in arc
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(cloud_pairs())
 def test_bearing_range_contains_the_exact_directions(pair):
     """Every exact vertex difference's direction is in the arc, decided at 60 digits; at 1e7 m
@@ -283,7 +283,7 @@ def test_bearing_range_across_the_seam():
     assert math.pi in behind and -math.pi in behind and 0.0 not in behind
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(adversarial_clouds(), st.integers(4, 8))
 def test_simplify_outer_contains_and_caps(points, cap):
     centre = points[0]

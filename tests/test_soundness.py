@@ -181,7 +181,7 @@ def localizer_for(field, sensors, position_u, heading_u, e_a, e_r, clutter, v_ma
                                  OmnidirectionalMotion(v_max), config=LocalizerConfig(max_vertices=16))  # fmt: skip
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(scenes(), st.sampled_from(["uniform", "extreme"]), st.integers(0, 2**31))
 def test_one_update_keeps_the_truth(scene, mode, seed):
     marker, sensors, field, position_u, heading_u, e_a, e_r, clutter = scene
@@ -200,7 +200,7 @@ def test_one_update_keeps_the_truth(scene, mode, seed):
     assert_truth_inside(loc, [marker], [xy for xy, _ in sensors], [h for _, h in sensors])
 
 
-@settings(max_examples=200)
+@settings(max_examples=exact.examples(200))
 @given(st.sampled_from([0.0, 1e4, 1e7]), st.integers(0, 2**31), st.sampled_from(["uniform", "extreme"]))
 def test_spread_detection_times_keep_the_truth(offset, seed, mode):
     """Several detections per update at spread times (bar and clutter), used at the newest
