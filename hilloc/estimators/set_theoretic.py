@@ -39,14 +39,18 @@ from hilloc.geometry import FULL_CIRCLE, Arc, ConvexPolygon, Interval, bearing_r
 
 @dataclass(frozen=True)
 class LocalizerConfig:
-    """Tuning that trades time for tightness; none of it affects soundness.
+    """Options of the update; none of them affects soundness (every set stays outer).
 
-    ``update_sensors``: refine L_theta,i and L_xy,i from the detections (False holds them
-    fixed). The update repeats until no set shrinks by more than ``shrink_tolerance``
-    (relative area or width) or ``max_iterations`` passes; within it, a sensor's pass is
-    repeated only when a set it reads has shrunk since its last one. Sets are kept to at most
-    ``max_vertices`` vertices by outer simplification. Arcs of sectors are cut into pieces
-    of at most ``arc_step_rad``; the body disk (eq. 15) has ``body_disk_vertices`` vertices.
+    One changes what is estimated (the structure of the problem): ``update_sensors``
+    refines L_theta,i and L_xy,i from the detections; False holds them fixed at their initial
+    sets (Li et al.'s eq. 8-12 are skipped, only the markers are updated).
+
+    The rest trade time for tightness: the update repeats until no set shrinks by more than
+    ``shrink_tolerance`` (relative area or width) or ``max_iterations`` passes; within it, a
+    sensor's pass is repeated only when a set it reads has shrunk since its last one. Sets
+    are kept to at most ``max_vertices`` vertices by outer simplification. Arcs of sectors
+    are cut into pieces of at most ``arc_step_rad``; the body disk (eq. 15) has
+    ``body_disk_vertices`` vertices.
     """
 
     update_sensors: bool = True
