@@ -29,6 +29,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from hilloc.geometry.arc import FULL_CIRCLE, TWO_PI, Arc
+from hilloc.geometry.predicates import CROSS_FILTER as _CROSS_FILTER
 from hilloc.geometry.predicates import ORIENT_FILTER as _ORIENT_FILTER
 from hilloc.geometry.predicates import UNDERFLOW_GUARD as _UNDERFLOW_GUARD
 from hilloc.geometry.predicates import cross_sign, orient, two_sum_error_sign
@@ -309,18 +310,36 @@ class ConvexPolygon:
         np_, nq = len(pe), len(qe)
         if not np_ and not nq:
             return ConvexPolygon._wrap(_convex_hull(_outward_sum_corners(p[0], q[0], (0, 1, 2, 3))))
+        # Walk the sum's boundary from the sum of the leftmost vertices: each step takes the
+        # edge of least direction from P or Q (both when parallel). Vertex p_i + q_j is taken
+        # at the corners of its rounding box that face the quadrants of its outward normals
+        # (from the edge before to the edge after it); the exact vertex is in that box
+        # (TwoSum gives the sign of each coordinate's rounding).
         i = j = 0
         pi = pe[0][3] if np_ else p[0]
         qj = qe[0][3] if nq else q[0]
-        corners: list[Point] = []
-        # Walk the sum's boundary: each step takes the edge of least direction from P or Q
-        # (both when parallel). Vertex p_i + q_j is taken at the corners of its rounding box
-        # that face the quadrants of its outward normals (from the edge before to the edge
-        # after it); the exact vertex is in that box (TwoSum gives the rounding's sign).
-        last = pe[-1] if not nq or (np_ and _edge_before(qe[-1], pe[-1])) else qe[-1]
+        last = pe[-1] if not nq or (np_ and _edge_order(qe[-1], pe[-1]) < 0) else qe[-1]
         q_in = last[5]
+        corners: list[Point] = []
+        append = corners.append
+        nextafter, inf = math.nextafter, math.inf
         while i < np_ or j < nq:
-            order = _edge_order(pe[i], qe[j]) if i < np_ and j < nq else (-1 if i < np_ else 1)
+            if i < np_ and j < nq:
+                e, f = pe[i], qe[j]
+                if e[2] != f[2]:
+                    order = -1 if e[2] < f[2] else 1
+                else:
+                    # The turn from e to f, filtered as in ``predicates.cross_sign``.
+                    left, right = e[0] * f[1], e[1] * f[0]
+                    bound = _CROSS_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD
+                    if left - right > bound:
+                        order = -1
+                    elif left - right < -bound:
+                        order = 1
+                    else:
+                        order = -cross_sign(*e[3], *e[4], *f[3], *f[4])
+            else:
+                order = -1 if i < np_ else 1
             q_out = pe[i][5] if order <= 0 else qe[j][5]
             ux, uy = pi
             wx, wy = qj
@@ -328,20 +347,17 @@ class ConvexPolygon:
             bx, by = sx - ux, sy - uy
             err_x = (ux - (sx - bx)) + (wx - bx)
             err_y = (uy - (sy - by)) + (wy - by)
-            x_lo = _down(sx) if err_x < 0 else sx
-            x_hi = _up(sx) if err_x > 0 else sx
-            y_lo = _down(sy) if err_y < 0 else sy
-            y_hi = _up(sy) if err_y > 0 else sy
             quadrant = q_in
             while True:
-                if quadrant == 0:
-                    corners.append((x_hi, y_hi))
-                elif quadrant == 1:
-                    corners.append((x_lo, y_hi))
-                elif quadrant == 2:
-                    corners.append((x_lo, y_lo))
+                if quadrant == 0 or quadrant == 3:
+                    x = nextafter(sx, inf) if err_x > 0 else sx
                 else:
-                    corners.append((x_hi, y_lo))
+                    x = nextafter(sx, -inf) if err_x < 0 else sx
+                if quadrant <= 1:
+                    y = nextafter(sy, inf) if err_y > 0 else sy
+                else:
+                    y = nextafter(sy, -inf) if err_y < 0 else sy
+                append((x, y))
                 if quadrant == q_out:
                     break
                 quadrant = (quadrant + 1) % 4
@@ -354,24 +370,33 @@ class ConvexPolygon:
             q_in = q_out
         return ConvexPolygon._wrap(_convex_or_hull(corners))
 
-
     __add__ = minkowski
 
     def _edge_list(self) -> list[tuple]:
-        """The edges as (dx, dy, half, start, end, normal quadrant), from the lowest (then
-        leftmost) vertex, so that their directions increase through [0, 2 pi); half is 0
-        for directions in [0, pi); the quadrant is that of the outward normal (dy, -dx).
-        Float differences have exact signs. A segment has two edges (there and back)."""
+        """The edges as (dx, dy, half, start, end, normal quadrant), from the leftmost (then
+        lowest) vertex, so that their directions increase through (-pi/2, 3pi/2]; half is 0
+        for directions in (-pi/2, pi/2]; the quadrant is that of the outward normal
+        (dy, -dx). Float differences have exact signs. A segment has two edges (there and
+        back), a point none."""
         if self._edges is None:
             pts = self._pts
             n = len(pts)
             out = []
             if n > 1:
-                k0 = min(range(n), key=lambda k: (pts[k][1], pts[k][0]))
-                for k in range(n):
-                    a, b = pts[(k0 + k) % n], pts[(k0 + k + 1) % n]
+                k0 = pts.index(min(pts))
+                ordered = pts[k0:] + pts[:k0]
+                a = ordered[0]
+                for b in ordered[1:] + ordered[:1]:
                     dx, dy = b[0] - a[0], b[1] - a[1]
-                    out.append((dx, dy, 0 if dy > 0 or (dy == 0 and dx > 0) else 1, a, b, _quadrant(dy, -dx)))
+                    # The outward normal (dy, -dx) by quadrant: 0 [0, pi/2), 1, 2, 3 (signs only).
+                    if dy > 0:
+                        quadrant = 0 if dx <= 0 else 3
+                    elif dy < 0:
+                        quadrant = 2 if dx >= 0 else 1
+                    else:
+                        quadrant = 3 if dx > 0 else 1
+                    out.append((dx, dy, 0 if dx > 0 or (dx == 0 and dy > 0) else 1, a, b, quadrant))
+                    a = b
             self._edges = out
         return self._edges
 
@@ -514,29 +539,53 @@ def _convex_or_hull(cycle: list[Point]) -> tuple[Point, ...]:
     exact tests show it already is one (every turn strictly left, but for points strictly
     inside a straight run, which are dropped; the edge directions winding once), else its
     exact hull. The common case costs one orientation test per vertex."""
-    pts = [p for k, p in enumerate(cycle) if p != cycle[k - 1]]
-    n = len(pts)
+    n = len(cycle)
     if n < 3:
         return _convex_hull(cycle)
     kept: list[Point] = []
-    ax, ay = pts[-1]
-    for k in range(n):
-        bx, by = pts[k]
-        cx, cy = pts[(k + 1) % n]
+    a = cycle[-2]
+    b = cycle[-1]
+    if a == b:
+        return _convex_hull(cycle)
+    ax, ay = a
+    bx, by = b
+    changes = 0
+    half = -1  # of the edge from the last kept point to b
+    for c in cycle:
+        cx, cy = c
+        if cx == bx and cy == by:
+            continue  # a repeated point
         left = (bx - ax) * (cy - ay)
         right = (by - ay) * (cx - ax)
-        if left - right > _ORIENT_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD:
-            kept.append((bx, by))
-        else:
-            turn = orient(ax, ay, bx, by, cx, cy)
-            if turn > 0:
-                kept.append((bx, by))
-            elif not (turn == 0 and min(ax, cx) <= bx <= max(ax, cx) and min(ay, cy) <= by <= max(ay, cy)
-                      and (ax, ay) != (cx, cy)):  # fmt: skip
-                return _convex_hull(cycle)
-            # (a point inside a straight run is dropped: the boundary is the same)
-        ax, ay = bx, by
-    return _if_winding_once(kept) or _convex_hull(cycle)
+        if left - right > _ORIENT_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD or orient(
+            ax, ay, bx, by, cx, cy
+        ) > 0:
+            kept.append(b)
+            # The edge b -> c leaves a kept vertex: count the changes of its half-plane.
+            dy = cy - by
+            new_half = 0 if dy > 0 or (dy == 0 and cx > bx) else 1
+            if half >= 0 and new_half != half:
+                changes += 1
+            half = new_half
+            ax, ay = bx, by
+        elif not (orient(ax, ay, bx, by, cx, cy) == 0 and min(ax, cx) <= bx <= max(ax, cx)
+                  and min(ay, cy) <= by <= max(ay, cy) and (ax, ay) != (cx, cy)):  # fmt: skip
+            return _convex_hull(cycle)
+        # (a point strictly inside a straight run is dropped: the boundary is the same, and
+        # the edge's direction is that of the run)
+        b, bx, by = c, cx, cy
+    m = len(kept)
+    if m < 3:
+        return _convex_hull(cycle)
+    # The first vertex was tested against cycle[-2], which may have been dropped (same line);
+    # close the count of half-plane changes over the edge back to the first kept vertex's.
+    first_x, first_y = kept[0]
+    second_x, second_y = kept[1]
+    dy = second_y - first_y
+    first_half = 0 if dy > 0 or (dy == 0 and second_x > first_x) else 1
+    if first_half != half:
+        changes += 1
+    return tuple(kept) if changes == 2 else _convex_hull(cycle)
 
 
 def _if_winding_once(cycle: list[Point]) -> tuple[Point, ...] | None:
@@ -661,34 +710,17 @@ def _thicken(pts: Sequence[Point]) -> ConvexPolygon:
 
 
 def _edge_order(e: tuple, f: tuple) -> int:
-    """-1 if edge e's direction comes first in [0, 2 pi), +1 if f's does, 0 if parallel (exact)."""
+    """-1 if edge e's direction comes first in (-pi/2, 3pi/2], +1 if f's does, 0 if parallel
+    (exact; edges as ``_edge_list`` gives them)."""
     if e[2] != f[2]:
         return -1 if e[2] < f[2] else 1
     return -cross_sign(*e[3], *e[4], *f[3], *f[4])
-
-
-def _edge_before(e: tuple, f: tuple) -> bool:
-    """Whether edge e's direction comes strictly before f's in [0, 2 pi) (exact)."""
-    if e[2] != f[2]:
-        return e[2] < f[2]
-    return cross_sign(*e[3], *e[4], *f[3], *f[4]) > 0
 
 
 def _half(a: Point, b: Point) -> int:
     """0 if the direction a->b is in [0, pi), else 1 (signs of float differences are exact)."""
     dy = b[1] - a[1]
     return 0 if dy > 0 or (dy == 0 and b[0] > a[0]) else 1
-
-
-def _quadrant(dx: float, dy: float) -> int:
-    """Quadrant of a non-zero direction: 0 for angles [0, pi/2), 1 [pi/2, pi), 2 [pi, 3pi/2), 3."""
-    if dx > 0 and dy >= 0:
-        return 0
-    if dx <= 0 and dy > 0:
-        return 1
-    if dx < 0 and dy <= 0:
-        return 2
-    return 3
 
 
 _CORNER_SIGNS = ((1, 1), (-1, 1), (-1, -1), (1, -1))

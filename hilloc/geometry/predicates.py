@@ -15,7 +15,7 @@ _EPS = 2.0**-53
 #: Shewchuk's ccwerrboundA, (3 + 16 eps) eps, rounded up to a float above it.
 ORIENT_FILTER = (3.0 + 16.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
 #: The same filter for (b - a) x (d - c) with four independent points (two more differences).
-_CROSS_BOUND = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
+CROSS_FILTER = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
 #: Added to every filter bound: below it products may have underflowed (relative bounds
 #: fail there), so such determinants are always evaluated exactly.
 UNDERFLOW_GUARD = 1e-280
@@ -43,7 +43,7 @@ def cross_sign(ax: float, ay: float, bx: float, by: float, cx: float, cy: float,
     left = ex * fy
     right = ey * fx
     det = left - right
-    bound = _CROSS_BOUND * (abs(left) + abs(right)) + UNDERFLOW_GUARD
+    bound = CROSS_FILTER * (abs(left) + abs(right)) + UNDERFLOW_GUARD
     if det > bound:
         return 1
     if det < -bound:
