@@ -18,6 +18,8 @@ from enum import IntEnum
 SYNC_REQUEST = 0xA5
 SYNC_RESPONSE = (0xA5, 0x5A)
 BAUD_RATE = 115200
+#: A full turn in the q6 angle unit; a device angle is in [0, FULL_TURN_Q6).
+FULL_TURN_Q6 = 360 * 64
 
 
 class Command(IntEnum):
@@ -29,6 +31,7 @@ class Command(IntEnum):
     GET_INFO = 0x50
     GET_HEALTH = 0x52
     GET_SAMPLERATE = 0x59
+    GET_LIDAR_CONF = 0x84
     SET_MOTOR_PWM = 0xF0
 
 
@@ -38,6 +41,7 @@ class DataType(IntEnum):
     DEVICE_INFO = 0x04
     DEVICE_HEALTH = 0x06
     SAMPLE_RATE = 0x15
+    LIDAR_CONF = 0x20
     MEASUREMENT = 0x81
     MEASUREMENT_CAPSULED = 0x82
 
@@ -54,7 +58,13 @@ class HealthStatus(IntEnum):
 
 
 class ProtocolError(ValueError):
-    """Bytes that do not form the structure expected; says which and where."""
+    """Bytes that do not form the structure expected; says which and where. The decoders
+    raise nothing else, whatever the bytes."""
+
+
+def _need(raw: bytes | bytearray, offset: int, size: int, what: str) -> None:
+    if offset < 0 or len(raw) - offset < size:
+        raise ProtocolError(f"{what}: expected {size} bytes at offset {offset}, got {max(len(raw) - offset, 0)}")
 
 
 def encode_request(command: Command, payload: bytes = b"") -> bytes:
@@ -91,11 +101,78 @@ class ResponseDescriptor:
         if (raw[0], raw[1]) != SYNC_RESPONSE:
             raise ProtocolError(f"response descriptor: expected sync A5 5A, got {raw[:2].hex(' ').upper()}")
         word = struct.unpack_from("<I", raw, 2)[0]
+        if word >> 30 not in (SendMode.SINGLE, SendMode.MULTIPLE):
+            raise ProtocolError(f"response descriptor: send mode {word >> 30} at byte 5 (bits 6-7), expected 0 or 1")
         return cls(word & 0x3FFFFFFF, SendMode(word >> 30), raw[6])
 
     def encode(self) -> bytes:
         word = (self.length & 0x3FFFFFFF) | (int(self.send_mode) << 30)
         return bytes(SYNC_RESPONSE) + struct.pack("<I", word) + bytes((self.data_type,))
+
+
+class ConfType(IntEnum):
+    """GET_LIDAR_CONF entries (firmware 1.24 on) that Slamtec's SDK 2.x asks an A1 for."""
+
+    DESIRED_ROT_FREQ = 0x01
+    SCAN_MODE_COUNT = 0x70
+    SCAN_MODE_US_PER_SAMPLE = 0x71
+    SCAN_MODE_MAX_DISTANCE = 0x74
+    SCAN_MODE_ANS_TYPE = 0x75
+    SCAN_MODE_TYPICAL = 0x7C
+    SCAN_MODE_NAME = 0x7F
+
+
+#: Entries whose request carries the scan mode id (u16) after the type.
+PER_MODE_CONF = frozenset(
+    {ConfType.SCAN_MODE_US_PER_SAMPLE, ConfType.SCAN_MODE_MAX_DISTANCE, ConfType.SCAN_MODE_ANS_TYPE,
+     ConfType.SCAN_MODE_NAME}
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LidarConf:
+    """A GET_LIDAR_CONF request payload or answer: the entry type (u32 LE), then its bytes
+    (in a request: the scan mode id u16 for per-mode entries; in an answer: the value)."""
+
+    conf_type: int
+    data: bytes = b""
+
+    @classmethod
+    def decode(cls, raw: bytes) -> LidarConf:
+        _need(raw, 0, 4, "lidar conf")
+        return cls(struct.unpack_from("<I", raw)[0], bytes(raw[4:]))
+
+    def encode(self) -> bytes:
+        return struct.pack("<I", self.conf_type) + self.data
+
+    @property
+    def mode_id(self) -> int:
+        """The scan mode id a per-mode request asks about."""
+        _need(self.data, 0, 2, f"lidar conf {self.conf_type:#x} request: scan mode id")
+        return struct.unpack_from("<H", self.data)[0]
+
+
+@dataclass(frozen=True)
+class ScanMode:
+    """One scan mode as GET_LIDAR_CONF describes it (ids are the SDK's: 0 standard, 1 express)."""
+
+    mode_id: int
+    name: str
+    us_per_sample: float
+    max_distance_m: float
+    answer_type: int
+
+    def conf(self, conf_type: ConfType) -> bytes:
+        """The answer value for a per-mode entry, in the SDK's encodings (q8 u32, u8, C string)."""
+        if conf_type == ConfType.SCAN_MODE_US_PER_SAMPLE:
+            return struct.pack("<I", round(self.us_per_sample * 256))
+        if conf_type == ConfType.SCAN_MODE_MAX_DISTANCE:
+            return struct.pack("<I", round(self.max_distance_m * 256))
+        if conf_type == ConfType.SCAN_MODE_ANS_TYPE:
+            return bytes((self.answer_type,))
+        if conf_type == ConfType.SCAN_MODE_NAME:
+            return self.name.encode("ascii") + b"\0"
+        raise ValueError(f"{conf_type!r} is not a per-mode entry")
 
 
 DESCRIPTORS = {
@@ -106,6 +183,11 @@ DESCRIPTORS = {
     Command.FORCE_SCAN: ResponseDescriptor(5, SendMode.MULTIPLE, DataType.MEASUREMENT),
     Command.EXPRESS_SCAN: ResponseDescriptor(84, SendMode.MULTIPLE, DataType.MEASUREMENT_CAPSULED),
 }
+
+
+def conf_descriptor(answer_size: int) -> ResponseDescriptor:
+    """GET_LIDAR_CONF answers are variable in length: type (4 bytes) and value."""
+    return ResponseDescriptor(answer_size, SendMode.SINGLE, DataType.LIDAR_CONF)
 
 
 @dataclass(frozen=True)
@@ -152,6 +234,8 @@ class DeviceHealth:
     def decode(cls, raw: bytes) -> DeviceHealth:
         if len(raw) != cls.SIZE:
             raise ProtocolError(f"device health: expected {cls.SIZE} bytes, got {len(raw)}")
+        if raw[0] not in (HealthStatus.GOOD, HealthStatus.WARNING, HealthStatus.ERROR):
+            raise ProtocolError(f"device health: status {raw[0]} at byte 0, expected 0, 1 or 2")
         return cls(HealthStatus(raw[0]), struct.unpack_from("<H", raw, 1)[0])
 
     def encode(self) -> bytes:
@@ -199,14 +283,16 @@ class ScanNode:
 
     @classmethod
     def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
-        """The protocol's own consistency checks: S and not-S differ, check bit C is 1."""
+        """The protocol's own consistency checks: S and not-S differ, check bit C is 1 (False
+        when fewer than 5 bytes are left)."""
+        if offset < 0 or len(raw) - offset < cls.SIZE:
+            return False
         b0, b1 = raw[offset], raw[offset + 1]
         return ((b0 & 1) != ((b0 >> 1) & 1)) and (b1 & 1) == 1
 
     @classmethod
     def decode(cls, raw: bytes | bytearray, offset: int = 0) -> ScanNode:
-        if len(raw) - offset < cls.SIZE:
-            raise ProtocolError(f"scan node: expected {cls.SIZE} bytes at offset {offset}, got {len(raw) - offset}")
+        _need(raw, offset, cls.SIZE, "scan node")
         if not cls.is_valid_frame(raw, offset):
             raise ProtocolError(f"scan node at offset {offset}: start/inverse-start or check bit wrong")
         b0, b1, b2, d0, d1 = raw[offset : offset + 5]
@@ -250,7 +336,8 @@ class ExpressCapsule:
 
     @classmethod
     def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
-        if len(raw) - offset < cls.SIZE:
+        """Sync nibbles and checksum right (the start angle is range-checked by ``decode``)."""
+        if offset < 0 or len(raw) - offset < cls.SIZE:
             return False
         b0, b1 = raw[offset], raw[offset + 1]
         if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
@@ -260,10 +347,7 @@ class ExpressCapsule:
 
     @classmethod
     def decode(cls, raw: bytes | bytearray, offset: int = 0) -> ExpressCapsule:
-        if len(raw) - offset < cls.SIZE:
-            raise ProtocolError(
-                f"express capsule: expected {cls.SIZE} bytes at offset {offset}, got {len(raw) - offset}"
-            )
+        _need(raw, offset, cls.SIZE, "express capsule")
         b0, b1 = raw[offset], raw[offset + 1]
         if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
             raise ProtocolError(
@@ -272,6 +356,11 @@ class ExpressCapsule:
         if not cls.is_valid_frame(raw, offset):
             raise ProtocolError(f"express capsule at offset {offset}: checksum mismatch")
         word = struct.unpack_from("<H", raw, offset + 2)[0]
+        if word & 0x7FFF >= FULL_TURN_Q6:
+            raise ProtocolError(
+                f"express capsule at offset {offset}: start angle {(word & 0x7FFF) / 64:.3f} deg "
+                f"(bytes {offset + 2}-{offset + 3}), expected below 360"
+            )
         cabins = tuple(Cabin(*struct.unpack_from("<HHB", raw, offset + 4 + 5 * k)) for k in range(16))
         return cls(word & 0x7FFF, bool(word & 0x8000), cabins)
 
@@ -331,3 +420,82 @@ def capsule_nodes(previous: ExpressCapsule, current: ExpressCapsule) -> list[Exp
             quality = 0x2F if distance_q2 else 0
             nodes.append(ExpressNode(start, quality, (angle_q6 << 8) // 90, distance_q2))
     return nodes
+
+
+@dataclass(frozen=True)
+class Request:
+    """A request as the device receives it: command byte and payload (checksum verified)."""
+
+    command: int
+    payload: bytes = b""
+
+
+class RequestParser:
+    """The device's side of the request stream: ``A5 cmd`` or ``A5 cmd size payload checksum``
+    (commands with bit 7 set carry a payload).
+
+    A request that does not complete within ``timeout_s`` of its first byte, or whose checksum
+    is wrong, is given up: its sync byte is dropped and parsing resumes at the next byte, so a
+    stray ``A5`` or a cut request costs only its own bytes. Pure: the caller passes the time.
+    """
+
+    def __init__(self, timeout_s: float = 0.05) -> None:
+        self.timeout_s = timeout_s
+        self.bytes_dropped = 0
+        self.requests_abandoned = 0
+        self._buffer = bytearray()
+        self._first_byte_time: float | None = None
+
+    def feed(self, data: bytes, now: float) -> list[Request]:
+        self._buffer += data
+        requests: list[Request] = []
+        buffer = self._buffer
+        while buffer:
+            if buffer[0] != SYNC_REQUEST:
+                del buffer[0]
+                self.bytes_dropped += 1
+                self._first_byte_time = None
+                continue
+            if self._first_byte_time is None:
+                self._first_byte_time = now
+            if len(buffer) > 1 and buffer[1] == SYNC_REQUEST:
+                self._abandon()  # a repeated sync byte is no command
+                continue
+            size = self._size(buffer)
+            if size is None or len(buffer) < size:
+                if now - self._first_byte_time > self.timeout_s:
+                    self._abandon()
+                    continue
+                break
+            packet = bytes(buffer[:size])
+            if size > 2 and self._checksum(packet[:-1]) != packet[-1]:
+                self._abandon()
+                continue
+            del buffer[:size]
+            self._first_byte_time = None
+            requests.append(Request(packet[1], packet[3:-1] if size > 2 else b""))
+        return requests
+
+    @staticmethod
+    def _size(buffer: bytearray) -> int | None:
+        """The request's full length, or None while its length byte has not arrived."""
+        if len(buffer) < 2:
+            return None
+        if not buffer[1] & 0x80:
+            return 2
+        if len(buffer) < 3:
+            return None
+        return 4 + buffer[2]
+
+    @staticmethod
+    def _checksum(packet: bytes) -> int:
+        c = 0
+        for b in packet:
+            c ^= b
+        return c
+
+    def _abandon(self) -> None:
+        del self._buffer[0]
+        self.bytes_dropped += 1
+        self.requests_abandoned += 1
+        self._first_byte_time = None

@@ -7,7 +7,8 @@ STOP or flushes before a scan, swallows ``SerialException`` on open, reads the
 health error code big-endian and prints to stdout; ``set_motor_pwm`` always
 clears DTR and so cannot stop an A1. The protocol layer here
 (``hilloc.devices.rplidar.protocol``) is checked against bytes captured from a
-real device, and this reader adds: resynchronisation on garbage, a timeout on
+real device, and this reader adds: resynchronisation on garbage that never
+invents a sample (``hilloc.devices.rplidar.stream``), a timeout on
 a stalled device, reconnection after an unplug, and counters of every byte and
 scan dropped.
 
@@ -33,20 +34,10 @@ import serial
 
 from hilloc.devices.frames import LidarScan
 from hilloc.devices.rplidar import protocol as p
+from hilloc.devices.rplidar.stream import ExpressScanStream, StandardScanStream
 from hilloc.devices.threaded import DeviceReader
 
 BYTES_PER_SECOND = p.BAUD_RATE / 10
-#: Consecutive valid frames needed to accept the first of them (costs ~1 ms of latency).
-_CONFIRM_FRAMES = 3
-
-
-def _frame_ok(buffer: bytearray, offset: int, express: bool) -> bool:
-    """The protocol's own checks on one frame, plus an angle below 360 deg for a node."""
-    if express:
-        return p.ExpressCapsule.is_valid_frame(buffer, offset)
-    return (
-        p.ScanNode.is_valid_frame(buffer, offset) and ((buffer[offset + 1] >> 1) | (buffer[offset + 2] << 7)) < 360 * 64
-    )
 
 
 class DeviceError(RuntimeError):
@@ -214,12 +205,11 @@ class RPLidarReader(DeviceReader[LidarScan]):
         return self._read_exactly(port, descriptor.length, f"{command.name} payload")
 
     def _stream(self, port: serial.SerialBase, serial_hex: str, express: bool) -> None:
-        buffer = bytearray()
+        decoder = ExpressScanStream() if express else StandardScanStream()
         revolution: _Revolution | None = None  # None until the first start flag
-        previous_capsule: tuple[p.ExpressCapsule, float] | None = None
         last_data = self.clock()
-        in_resync = True  # not counted as a resync: the stream has not been aligned yet
         last_stamp = -math.inf
+        dropped = resyncs = 0
         while not self._stop.is_set():
             # Whatever arrives within the port's 5 ms timeout, in one call: pyserial's socket://
             # reports in_waiting as 0 or 1, and a read per byte costs more CPU than the data.
@@ -231,49 +221,19 @@ class RPLidarReader(DeviceReader[LidarScan]):
                     raise TimeoutError(f"lidar {self.lidar_id!r}: no scan data for {self.timeout_s} s")
                 continue
             last_data = now
-            buffer += chunk
             self._count(bytes_received=len(chunk))
-            size = p.ExpressCapsule.SIZE if express else p.ScanNode.SIZE
-            offset = 0
-            nodes: list[tuple[bool, int, float, float, float]] = []  # start, quality, deg, mm, time
-            dropped = 0
-            while len(buffer) - offset >= size:
-                # A standard node's check bits pass by chance one time in eight, and a node cut
-                # short passes with the next node's bytes as its distance: accept a position
-                # only if the frames behind it line up too.
-                if len(buffer) - offset < size * _CONFIRM_FRAMES:
-                    break
-                valid = all(_frame_ok(buffer, offset + k * size, express) for k in range(_CONFIRM_FRAMES))
-                if not valid:
-                    offset += 1
-                    dropped += 1
-                    if not in_resync:
-                        in_resync = True
-                        self._count(resyncs=1)
-                    continue
-                in_resync = False
-                # Back-dated by the bytes behind it, never before the frame before it (a
+            samples = decoder.feed(chunk)
+            received = decoder.position
+            nodes = []
+            for s in samples:
+                # Back-dated by the bytes behind it, never before the sample before it (a
                 # socket delivers bursts faster than the baud rate).
-                t_end = max(now - (len(buffer) - offset - size) / BYTES_PER_SECOND, last_stamp)
-                last_stamp = t_end
-                if express:
-                    capsule = p.ExpressCapsule.decode(buffer, offset)
-                    if capsule.new_scan:
-                        previous_capsule = None
-                    if previous_capsule is not None:
-                        prev, t_prev = previous_capsule
-                        decoded = p.capsule_nodes(prev, capsule)
-                        for k, n in enumerate(decoded):
-                            t = t_prev + (t_end - t_prev) * k / len(decoded)
-                            nodes.append((n.start, n.quality, n.angle_deg, n.distance_mm, t))
-                    previous_capsule = (capsule, t_end)
-                else:
-                    n = p.ScanNode.decode(buffer, offset)
-                    nodes.append((n.start, n.quality, n.angle_deg, n.distance_mm, t_end))
-                offset += size
-            del buffer[:offset]
-            if dropped:
-                self._count(bytes_dropped=dropped)
+                t = max(now - (received - s.position) / BYTES_PER_SECOND, last_stamp)
+                last_stamp = t
+                nodes.append((s.start, s.quality, s.angle_deg, s.distance_mm, t))
+            if decoder.bytes_dropped != dropped or decoder.resyncs != resyncs:
+                self._count(bytes_dropped=decoder.bytes_dropped - dropped, resyncs=decoder.resyncs - resyncs)
+                dropped, resyncs = decoder.bytes_dropped, decoder.resyncs
             revolution = self._assemble(nodes, revolution, serial_hex)
 
     def _assemble(self, nodes, revolution: _Revolution | None, serial_hex: str) -> _Revolution | None:

@@ -1,0 +1,226 @@
+"""Scan byte streams -> measurements, with resynchronisation that never invents a sample.
+
+Pure: bytes in, samples out, no clock and no I/O. Each sample carries its stream
+position (bytes since the scan's response descriptor) so the reader can stamp it.
+
+Standard scans (5-byte nodes) carry little redundancy: two check bits and an angle
+below 360 deg pass by chance for 18 % of random 5-byte windows. So a node is
+delivered only when both of its ends are confirmed:
+
+* its start: it begins right after the descriptor, or right after a delivered
+  node, or right after a node that is itself valid and continuous with it;
+* its end: the node right after it is valid and continuous with it, so its
+  distance bytes are not the first bytes of a garbage run.
+
+"Continuous" is what a spinning head produces: the angle steps by
+``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
+node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg. The first
+and last node around a garbage run are the price (one each side): their other
+end cannot be told from garbage.
+
+Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
+Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
+angle, and the chain is reset by any bad byte or capsule: samples come only from
+two capsules that were adjacent on the wire, both valid, start angles below
+360 deg and at most ``MAX_CAPSULE_SPAN_DEG`` apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hilloc.devices.rplidar import protocol as p
+
+#: Largest forward angle step between consecutive standard nodes: an A1 at 10 Hz and
+#: 2 k samples/s steps 1.8 deg; the rest is room for bearing noise.
+MAX_ANGLE_STEP_DEG = 6.0
+#: Largest backward step (bearing noise of two neighbours in opposite directions).
+MAX_ANGLE_BACK_DEG = 3.0
+#: A node flagged as the start of a revolution lies this close to 0 deg.
+START_FLAG_WINDOW_DEG = 10.0
+#: Largest angle two consecutive capsules' start angles may differ by (32 samples at
+#: 4 k samples/s are 29 deg at 10 Hz).
+MAX_CAPSULE_SPAN_DEG = 60.0
+
+#: Nodes after a resync candidate that must line up before it is taken: a view of real
+#: nodes shifted by 1-4 bytes passes one node's checks often (the angle's high byte in
+#: place of the flags, smooth distances in place of the angle), but rarely six in a row.
+RESYNC_CONFIRM_NODES = 6
+#: The last node before a break is kept only within this range of the node before it (m).
+TAIL_RANGE_STEP_M = 0.1
+
+_STEP_Q6 = round(MAX_ANGLE_STEP_DEG * 64)
+_BACK_Q6 = round(MAX_ANGLE_BACK_DEG * 64)
+_START_Q6 = round(START_FLAG_WINDOW_DEG * 64)
+_SPAN_Q6 = round(MAX_CAPSULE_SPAN_DEG * 64)
+_TAIL_RANGE_Q2 = round(TAIL_RANGE_STEP_M * 4000)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One decoded measurement: device units (clockwise degrees, millimetres) and the stream
+    position (bytes) at which its data was complete."""
+
+    start: bool
+    quality: int
+    angle_deg: float
+    distance_mm: float
+    position: float
+
+
+def _node_fields(buf: bytearray, i: int) -> tuple[bool, int] | None:
+    """(start flag, angle q6) of a node passing the protocol's checks, else None."""
+    if not p.ScanNode.is_valid_frame(buf, i):
+        return None
+    angle_q6 = (buf[i + 1] >> 1) | (buf[i + 2] << 7)
+    if angle_q6 >= p.FULL_TURN_Q6:
+        return None
+    return bool(buf[i] & 1), angle_q6
+
+
+def _continuous(before: tuple[bool, int], after: tuple[bool, int]) -> bool:
+    step = (after[1] - before[1]) % p.FULL_TURN_Q6
+    if step > p.FULL_TURN_Q6 // 2:
+        step -= p.FULL_TURN_Q6
+    if not -_BACK_Q6 <= step <= _STEP_Q6:
+        return False
+    return not after[0] or min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
+
+
+class StandardScanStream:
+    """Standard-scan nodes from a byte stream that starts right after the SCAN descriptor."""
+
+    def __init__(self) -> None:
+        self.bytes_dropped = 0
+        self.resyncs = 0
+        self._buffer = bytearray()
+        self._base = 0  # stream position of _buffer[0]
+        self._next = 0  # position where the next node starts if the stream is aligned
+        self._last: tuple[bool, int] | None = None  # the node delivered last, ending at _next
+        self._last_distance_q2 = 0
+        self._scan = 0  # position of the next candidate node
+
+    @property
+    def position(self) -> int:
+        """Bytes fed so far."""
+        return self._base + len(self._buffer)
+
+    @staticmethod
+    def _chain(buf: bytearray, i: int, ahead: int, before: tuple[bool, int] | None) -> bool:
+        """Whether the node at i and the ``ahead`` nodes after it are valid and continuous
+        (with ``before`` too, when given)."""
+        previous = before
+        for k in range(ahead + 1):
+            fields = _node_fields(buf, i + k * p.ScanNode.SIZE)
+            if fields is None or (previous is not None and not _continuous(previous, fields)):
+                return False
+            previous = fields
+        return True
+
+    def _range_close(self, buf: bytearray, i: int) -> bool:
+        distance_q2 = buf[i + 3] | (buf[i + 4] << 8)
+        if distance_q2 == 0 or self._last_distance_q2 == 0:
+            return distance_q2 == self._last_distance_q2
+        return abs(distance_q2 - self._last_distance_q2) <= _TAIL_RANGE_Q2
+
+    def feed(self, data: bytes) -> list[Sample]:
+        buf = self._buffer
+        buf += data
+        size = p.ScanNode.SIZE
+        samples: list[Sample] = []
+        i = self._scan - self._base
+        while len(buf) - i >= (RESYNC_CONFIRM_NODES + 1) * size:
+            aligned = self._base + i == self._next
+            if aligned and self._last is not None:
+                # The node after this one confirms where this one ends; if the node after that
+                # does not line up, this may be the last node before a garbage run whose
+                # distance bytes are garbage already: take it only if its range is plausible.
+                ok = self._chain(buf, i, 2, self._last) or (
+                    self._chain(buf, i, 1, self._last) and self._range_close(buf, i)
+                )
+            elif aligned and self._next == 0:
+                ok = self._chain(buf, i, RESYNC_CONFIRM_NODES, None)  # the descriptor is the boundary
+            else:
+                before = _node_fields(buf, i - size) if i >= size else None
+                ok = before is not None and self._chain(buf, i, RESYNC_CONFIRM_NODES, before)
+            if not ok:
+                i += 1
+                continue
+            here = _node_fields(buf, i)
+            start = self._base + i
+            if start != self._next:
+                self.bytes_dropped += start - self._next
+                self.resyncs += 1
+            node = p.ScanNode.decode(buf, i)
+            samples.append(Sample(node.start, node.quality, node.angle_deg, node.distance_mm, start + size))
+            self._next = start + size
+            self._last = here
+            self._last_distance_q2 = node.distance_q2
+            i += size
+        self._scan = self._base + i
+        keep_from = max(0, i - size)  # a resync looks one node back
+        del buf[:keep_from]
+        self._base += keep_from
+        return samples
+
+
+class ExpressScanStream:
+    """Legacy express capsules from a byte stream that starts right after the descriptor."""
+
+    def __init__(self) -> None:
+        self.bytes_dropped = 0
+        self.resyncs = 0
+        self.chain_resets = 0
+        self._buffer = bytearray()
+        self._base = 0
+        self._next = 0  # where the next capsule starts if the stream is aligned
+        self._previous: tuple[p.ExpressCapsule, int] | None = None  # capsule, end position
+
+    @property
+    def position(self) -> int:
+        return self._base + len(self._buffer)
+
+    def feed(self, data: bytes) -> list[Sample]:
+        buf = self._buffer
+        buf += data
+        size = p.ExpressCapsule.SIZE
+        samples: list[Sample] = []
+        i = 0
+        while len(buf) - i >= size:
+            capsule = self._capsule_at(buf, i)
+            if capsule is None:
+                i += 1
+                continue
+            start = self._base + i
+            if start != self._next:
+                self.bytes_dropped += start - self._next
+                self.resyncs += 1
+            end = start + size
+            previous = self._previous
+            if capsule.new_scan or previous is None or previous[1] != start or not self._span_ok(previous[0], capsule):
+                if previous is not None:
+                    self.chain_resets += 1  # the previous capsule's samples need this one: lost
+            else:
+                nodes = p.capsule_nodes(previous[0], capsule)
+                for k, n in enumerate(nodes):
+                    position = previous[1] + (end - previous[1]) * k / len(nodes)
+                    samples.append(Sample(n.start, n.quality, n.angle_deg, n.distance_mm, position))
+            self._previous = (capsule, end)
+            self._next = end
+            i += size
+        del buf[:i]
+        self._base += i
+        return samples
+
+    @staticmethod
+    def _capsule_at(buf: bytearray, i: int) -> p.ExpressCapsule | None:
+        if not p.ExpressCapsule.is_valid_frame(buf, i):
+            return None
+        try:
+            return p.ExpressCapsule.decode(buf, i)
+        except p.ProtocolError:  # start angle out of range
+            return None
+
+    @staticmethod
+    def _span_ok(previous: p.ExpressCapsule, current: p.ExpressCapsule) -> bool:
+        return (current.start_angle_q6 - previous.start_angle_q6) % p.FULL_TURN_Q6 <= _SPAN_Q6
