@@ -8,15 +8,19 @@ below 360 deg pass by chance for 18 % of random 5-byte windows. So a node is
 delivered only when both of its ends are confirmed:
 
 * its start: it begins right after the descriptor, or right after a delivered
-  node, or right after a node that is itself valid and continuous with it;
-* its end: the node right after it is valid and continuous with it, so its
-  distance bytes are not the first bytes of a garbage run.
+  node, or right after the first node of a new run (after a resync, a run of
+  ``RESYNC_CONFIRM_NODES`` + 1 valid, continuous nodes; its first nodes may be
+  garbage that happens to line up, so ``RESYNC_BOUNDARY_NODES`` of them only mark
+  the boundary and are not delivered);
+* its end: the two nodes after it are valid and continuous with it, or the one
+  after it is and its range is within ``TAIL_RANGE_STEP_M`` of the node before
+  (the last node before a garbage run may have garbage for distance bytes).
 
 "Continuous" is what a spinning head produces: the angle steps by
 ``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
-node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg. The first
-and last node around a garbage run are the price (one each side): their other
-end cannot be told from garbage.
+node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg. About one
+node before a garbage run and two after it are the price: their far ends cannot be
+told from garbage.
 
 Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
 Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
@@ -46,6 +50,9 @@ MAX_CAPSULE_SPAN_DEG = 60.0
 #: nodes shifted by 1-4 bytes passes one node's checks often (the angle's high byte in
 #: place of the flags, smooth distances in place of the angle), but rarely six in a row.
 RESYNC_CONFIRM_NODES = 6
+#: Nodes at the head of a new run that only mark its boundary (one garbage window passes
+#: for a node continuous with the next about one time in 300; two in a row, 1e-5).
+RESYNC_BOUNDARY_NODES = 2
 #: The last node before a break is kept only within this range of the node before it (m).
 TAIL_RANGE_STEP_M = 0.1
 
@@ -129,23 +136,38 @@ class StandardScanStream:
         size = p.ScanNode.SIZE
         samples: list[Sample] = []
         i = self._scan - self._base
-        while len(buf) - i >= (RESYNC_CONFIRM_NODES + 1) * size:
+        while True:
             aligned = self._base + i == self._next
             if aligned and self._last is not None:
+                if len(buf) - i < 3 * size:
+                    break
                 # The node after this one confirms where this one ends; if the node after that
                 # does not line up, this may be the last node before a garbage run whose
                 # distance bytes are garbage already: take it only if its range is plausible.
                 ok = self._chain(buf, i, 2, self._last) or (
                     self._chain(buf, i, 1, self._last) and self._range_close(buf, i)
                 )
-            elif aligned and self._next == 0:
-                ok = self._chain(buf, i, RESYNC_CONFIRM_NODES, None)  # the descriptor is the boundary
+                if not ok:
+                    i += 1
+                    continue
             else:
-                before = _node_fields(buf, i - size) if i >= size else None
-                ok = before is not None and self._chain(buf, i, RESYNC_CONFIRM_NODES, before)
-            if not ok:
-                i += 1
-                continue
+                if len(buf) - i < (RESYNC_CONFIRM_NODES + 1) * size:
+                    break
+                if not self._chain(buf, i, RESYNC_CONFIRM_NODES, None):
+                    i += 1
+                    continue
+                if not aligned:
+                    # A new run: its first node's start is not confirmed (it may begin with
+                    # garbage that passes for a node continuous with the next), so its first
+                    # RESYNC_BOUNDARY_NODES only mark the boundary and are not delivered.
+                    boundary = i + (RESYNC_BOUNDARY_NODES - 1) * size
+                    self.bytes_dropped += self._base + boundary + size - self._next
+                    self.resyncs += 1
+                    self._next = self._base + boundary + size
+                    self._last = _node_fields(buf, boundary)
+                    self._last_distance_q2 = buf[boundary + 3] | (buf[boundary + 4] << 8)
+                    i = boundary + size
+                    continue
             here = _node_fields(buf, i)
             start = self._base + i
             if start != self._next:
@@ -158,7 +180,7 @@ class StandardScanStream:
             self._last_distance_q2 = node.distance_q2
             i += size
         self._scan = self._base + i
-        keep_from = max(0, i - size)  # a resync looks one node back
+        keep_from = i
         del buf[:keep_from]
         self._base += keep_from
         return samples
