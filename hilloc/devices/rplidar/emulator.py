@@ -1,9 +1,14 @@
-"""An RPLidar A1M8 that speaks the real binary protocol on a TCP socket (``socket://`` URL).
+"""An RPLidar A1M8 that speaks the real binary protocol on a TCP socket (``socket://`` URL)
+or, with ``pty=True``, on a pseudo-terminal that serial-port clients open as a device.
 
 It answers STOP, RESET (with the A1's ASCII banner), GET_INFO, GET_HEALTH,
-GET_SAMPLERATE, SCAN, FORCE_SCAN and the legacy EXPRESS_SCAN; it ignores
-SET_MOTOR_PWM as the A1 does. Ranges come from ray casting a ``Scene`` at each
-sample's time from the lidar's true pose, with noise drawn inside
+GET_SAMPLERATE, SCAN, FORCE_SCAN, EXPRESS_SCAN (legacy capsules, working mode 0
+or the Express mode id 1) and GET_LIDAR_CONF (firmware 1.24+: desired rotation
+speed, scan mode count, typical mode, and per mode its sample duration, maximum
+distance, answer type and name, as Slamtec's SDK 2.x reads them before it starts
+a scan); it ignores SET_MOTOR_PWM and unknown requests as the A1 does. A request
+cut short is given up after ``REQUEST_TIMEOUT_S`` (``protocol.RequestParser``).
+Ranges come from ray casting a ``Scene`` at each sample's time from the lidar's true pose, with noise drawn inside
 (``bearing_bound_rad``, ``range_bound_m``), quantised as the device does.
 Bytes leave no faster than 115200 baud allows, at the A1's sample and
 rotation rates. Faults can be injected while it runs: unplug, garbage,
@@ -16,10 +21,15 @@ whenever a client is connected.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import select
 import socket
+import struct
 import threading
 import time
+import tty
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +41,68 @@ from hilloc.simulation.world import Pose2D
 
 BANNER = b"RP LIDAR System.\r\nFirmware Ver 1.29 - rc1, HW Ver 7\r\nModel: 18\r\n"
 BYTES_PER_SECOND = p.BAUD_RATE / 10  # 8N1: ten bits a byte
+REQUEST_TIMEOUT_S = 0.05
+#: The scan modes this emulator streams. A real A1M8 on firmware 1.29 lists more (e.g.
+#: Boost) in answer formats this emulator does not produce, so they are not offered.
+STANDARD_MODE_ID = 0
+EXPRESS_MODE_ID = 1
+
+
+class _SocketLink:
+    """One TCP client: ``recv`` gives bytes, b"" when idle, None when the client is gone."""
+
+    def __init__(self, conn: socket.socket) -> None:
+        self.conn = conn
+        conn.settimeout(0.005)
+
+    def recv(self) -> bytes | None:
+        try:
+            chunk = self.conn.recv(256)
+        except TimeoutError:
+            return b""
+        except OSError:
+            return None
+        return chunk or None
+
+    def send(self, data: bytes) -> bool:
+        try:
+            self.conn.sendall(data)
+            return True
+        except OSError:
+            return False
+
+
+class _PtyLink:
+    """The master side of a pseudo-terminal. Like a USB-serial adapter, it is there whether or
+    not a client has the port open; bytes no one reads are lost once the tty buffer is full."""
+
+    def __init__(self, master: int) -> None:
+        self.master = master
+        self.bytes_lost = 0
+
+    def recv(self) -> bytes | None:
+        ready, _, _ = select.select([self.master], [], [], 0.005)
+        if not ready:
+            return b""
+        try:
+            return os.read(self.master, 256)
+        except BlockingIOError:
+            return b""
+        except OSError:
+            return b""  # EIO while no client has the port open
+
+    def send(self, data: bytes) -> bool:
+        view = memoryview(data)
+        while view:
+            try:
+                written = os.write(self.master, view)
+            except BlockingIOError:
+                self.bytes_lost += len(view)
+                return True
+            except OSError:
+                return False
+            view = view[written:]
+        return True
 
 
 @dataclass
@@ -41,6 +113,9 @@ class EmulatorFaults:
     stalled_until: float = 0.0
     garbage_bytes: int = 0
     truncate_next: bool = False
+    #: Line noise: random runs of 1..garbage_max_run bytes, this many a second (0: none).
+    garbage_rate_hz: float = 0.0
+    garbage_max_run: int = 40
 
 
 class RPLidarEmulator:
@@ -58,6 +133,7 @@ class RPLidarEmulator:
         express_sample_us: int = 250,
         seed: int = 0,
         clock=time.monotonic,
+        pty: bool = False,
     ) -> None:
         self.scene = scene
         self.pose = pose
@@ -79,10 +155,29 @@ class RPLidarEmulator:
         #: Every sample sent: (time, true direction in the lidar frame CCW rad, true range m,
         #: reported angle q6, reported distance q2).
         self.truth_log: list[tuple[float, float, float, int, int]] = []
+        #: Every express capsule sent, in order (with ``None`` where a scan was restarted).
+        self.capsule_log: list[bytes | None] = []
+        self.garbage_log: list[int] = []  # the length of every garbage run sent
         self.connections = 0
+        self.requests_abandoned = 0
+        self.pty = pty
+        self._pty_fds: tuple[int, int] | None = None
+        self.scan_modes = (
+            p.ScanMode(STANDARD_MODE_ID, "Standard", standard_sample_us, 12.0, p.DataType.MEASUREMENT),
+            p.ScanMode(EXPRESS_MODE_ID, "Express", express_sample_us, 12.0, p.DataType.MEASUREMENT_CAPSULED),
+        )
+        self.typical_mode_id = EXPRESS_MODE_ID
 
     # ----- life cycle -----------------------------------------------------------------------
     def start(self) -> str:
+        if self.pty:
+            master, slave = os.openpty()
+            tty.setraw(slave)
+            os.set_blocking(master, False)
+            self._pty_fds = (master, slave)  # the emulator keeps the slave open: no EIO between clients
+            self._thread = threading.Thread(target=self._serve_pty, name="rplidar-emulator-pty", daemon=True)
+            self._thread.start()
+            return self.url
         server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         server.bind(("127.0.0.1", 0))
@@ -97,6 +192,9 @@ class RPLidarEmulator:
 
     @property
     def url(self) -> str:
+        """The port a client opens: ``socket://127.0.0.1:PORT``, or the pty's device path."""
+        if self._pty_fds is not None:
+            return os.ttyname(self._pty_fds[1])
         assert self._server is not None, "start() the emulator first"
         return f"socket://127.0.0.1:{self._server.getsockname()[1]}"
 
@@ -106,6 +204,10 @@ class RPLidarEmulator:
             self._thread.join(timeout=5)
         if self._server:
             self._server.close()
+        if self._pty_fds is not None:
+            for fd in self._pty_fds:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
 
     def __enter__(self) -> RPLidarEmulator:
         self.start()
@@ -130,6 +232,12 @@ class RPLidarEmulator:
         with self._lock:
             self.faults.garbage_bytes += count
 
+    def line_noise(self, rate_hz: float, max_run: int = 40) -> None:
+        """Keep inserting random runs of 1..max_run bytes, ``rate_hz`` a second on average."""
+        with self._lock:
+            self.faults.garbage_rate_hz = rate_hz
+            self.faults.garbage_max_run = max_run
+
     def truncate_next_packet(self) -> None:
         """Send only part of the next packet (a lost byte run)."""
         with self._lock:
@@ -147,72 +255,84 @@ class RPLidarEmulator:
                 continue
             self.connections += 1
             with conn:
-                conn.settimeout(0.005)
-                self._session(conn)
+                self._session(_SocketLink(conn))
 
-    def _session(self, conn: socket.socket) -> None:
-        buffer = bytearray()
+    def _serve_pty(self) -> None:
+        link = _PtyLink(self._pty_fds[0])
+        while not self._stop.is_set():
+            if self.clock() < self.faults.unplugged_until:
+                time.sleep(0.01)
+                continue
+            self.connections += 1
+            self._session(link)
+
+    def _session(self, link) -> None:
+        parser = p.RequestParser(REQUEST_TIMEOUT_S)
         scanning: str | None = None
         next_sample_time = 0.0
         sample_index = 0
         express_pending: list[tuple[float, float, float]] = []
         previous_capsule: bytes | None = None
-        while not self._stop.is_set():
-            now = self.clock()
-            if now < self.faults.unplugged_until:
-                return  # the USB cable is out: the host sees the port vanish
-            try:
-                chunk = conn.recv(256)
-                if not chunk:
+        next_noise = self.clock()
+        try:
+            while not self._stop.is_set():
+                now = self.clock()
+                if now < self.faults.unplugged_until:
+                    return  # the USB cable is out: the host sees the port vanish
+                chunk = link.recv()
+                if chunk is None:
                     return
-                buffer += chunk
-            except TimeoutError:
-                pass
-            except OSError:
-                return
-            while buffer:
-                if buffer[0] != p.SYNC_REQUEST:
-                    del buffer[0]
-                    continue
-                if len(buffer) < 2:
-                    break
-                command = buffer[1]
-                size = 0
-                if command & 0x80:
-                    if len(buffer) < 3 or len(buffer) < 4 + buffer[2]:
-                        break
-                    size = 2 + buffer[2]
-                del buffer[: 2 + size]
-                scanning, reply = self._answer(command, scanning)
-                if scanning and reply is not None:
-                    next_sample_time, sample_index, express_pending, previous_capsule = now, 0, [], None
-                if reply and not self._send(conn, reply):
-                    return
-            if scanning and now >= self.faults.stalled_until:
-                payload = bytearray()
-                sample_us = self.sample_rate.standard_us if scanning == "standard" else self.sample_rate.express_us
-                while next_sample_time <= now:
-                    direction, true_range = self._sample(next_sample_time)
-                    if scanning == "standard":
-                        start = sample_index > 0 and self._revolution(next_sample_time) != self._revolution(
-                            next_sample_time - sample_us * 1e-6
-                        )
-                        payload += self._node(next_sample_time, start, direction, true_range).encode()
-                    else:
-                        express_pending.append((next_sample_time, direction, true_range))
-                        if len(express_pending) == 32:
-                            capsule = self._capsule(express_pending, sample_index == 31)
-                            express_pending = []
-                            if previous_capsule is not None:
-                                payload += previous_capsule
-                            previous_capsule = capsule
-                    sample_index += 1
-                    next_sample_time += sample_us * 1e-6
-                if payload and not self._send(conn, bytes(payload)):
-                    return
-            time.sleep(0.004)
+                for request in parser.feed(chunk, now):
+                    scanning, reply = self._answer(request, scanning)
+                    starts_scan = request.command in (p.Command.SCAN, p.Command.FORCE_SCAN, p.Command.EXPRESS_SCAN)
+                    if starts_scan and reply is not None:
+                        next_sample_time, sample_index, express_pending, previous_capsule = now, 0, [], None
+                        self.capsule_log.append(None)
+                    if reply and not self._send(link, reply):
+                        return
+                if scanning and now >= self.faults.stalled_until:
+                    payload = bytearray()
+                    sample_us = self.sample_rate.standard_us if scanning == "standard" else self.sample_rate.express_us
+                    while next_sample_time <= now:
+                        direction, true_range = self._sample(next_sample_time)
+                        if scanning == "standard":
+                            start = sample_index > 0 and self._revolution(next_sample_time) != self._revolution(
+                                next_sample_time - sample_us * 1e-6
+                            )
+                            payload += self._node(next_sample_time, start, direction, true_range).encode()
+                        else:
+                            express_pending.append((next_sample_time, direction, true_range))
+                            if len(express_pending) == 32:
+                                capsule = self._capsule(express_pending, sample_index == 31)
+                                express_pending = []
+                                if previous_capsule is not None:
+                                    payload += previous_capsule
+                                    self.capsule_log.append(previous_capsule)
+                                previous_capsule = capsule
+                        sample_index += 1
+                        next_sample_time += sample_us * 1e-6
+                    if payload:
+                        payload, next_noise = self._add_line_noise(bytes(payload), now, next_noise)
+                        if not self._send(link, payload):
+                            return
+                time.sleep(0.004)
+        finally:
+            self.requests_abandoned += parser.requests_abandoned
 
-    def _answer(self, command: int, scanning: str | None) -> tuple[str | None, bytes | None]:
+    def _add_line_noise(self, data: bytes, now: float, next_noise: float) -> tuple[bytes, float]:
+        rate = self.faults.garbage_rate_hz
+        if rate <= 0:
+            return data, now
+        while next_noise <= now:
+            cut = int(self._rng.integers(0, len(data) + 1))
+            run = int(self._rng.integers(1, self.faults.garbage_max_run + 1))
+            data = data[:cut] + self._rng.integers(0, 256, run, dtype=np.uint8).tobytes() + data[cut:]
+            self.garbage_log.append(run)
+            next_noise += float(self._rng.exponential(1.0 / rate))
+        return data, next_noise
+
+    def _answer(self, request: p.Request, scanning: str | None) -> tuple[str | None, bytes | None]:
+        command = request.command
         if command == p.Command.STOP:
             return None, None
         if command == p.Command.RESET:
@@ -225,11 +345,35 @@ class RPLidarEmulator:
             return scanning, p.DESCRIPTORS[p.Command.GET_SAMPLERATE].encode() + self.sample_rate.encode()
         if command in (p.Command.SCAN, p.Command.FORCE_SCAN):
             return "standard", p.DESCRIPTORS[p.Command.SCAN].encode()
-        if command == p.Command.EXPRESS_SCAN:
+        if command == p.Command.EXPRESS_SCAN and request.payload[:1] in (b"\x00", bytes((EXPRESS_MODE_ID,))):
             return "express", p.DESCRIPTORS[p.Command.EXPRESS_SCAN].encode()
-        return scanning, None  # SET_MOTOR_PWM and unknown commands: the A1 stays silent
+        if command == p.Command.GET_LIDAR_CONF:
+            answer = self._conf(request.payload)
+            if answer is not None:
+                return scanning, p.conf_descriptor(len(answer)).encode() + answer
+        return scanning, None  # SET_MOTOR_PWM, modes not offered and unknown requests: the A1 stays silent
 
-    def _send(self, conn: socket.socket, data: bytes) -> bool:
+    def _conf(self, payload: bytes) -> bytes | None:
+        """The GET_LIDAR_CONF answer (type, then value), or None for entries an A1 does not know."""
+        try:
+            query = p.LidarConf.decode(payload)
+            if query.conf_type == p.ConfType.DESIRED_ROT_FREQ:
+                value = struct.pack("<HH", round(self.rotation_hz * 60), 0)  # rpm; the A1 has no PWM reference
+            elif query.conf_type == p.ConfType.SCAN_MODE_COUNT:
+                value = struct.pack("<H", len(self.scan_modes))
+            elif query.conf_type == p.ConfType.SCAN_MODE_TYPICAL:
+                value = struct.pack("<H", self.typical_mode_id)
+            elif query.conf_type in p.PER_MODE_CONF:
+                if query.mode_id >= len(self.scan_modes):
+                    return None
+                value = self.scan_modes[query.mode_id].conf(p.ConfType(query.conf_type))
+            else:
+                return None
+        except p.ProtocolError:
+            return None
+        return p.LidarConf(query.conf_type, value).encode()
+
+    def _send(self, link, data: bytes) -> bool:
         with self._lock:
             if self.faults.truncate_next and len(data) > 2:
                 data = data[: len(data) // 2]
@@ -239,11 +383,7 @@ class RPLidarEmulator:
                 noise = self._rng.integers(0, 256, self.faults.garbage_bytes, dtype=np.uint8).tobytes()
                 data = data[:cut] + noise + data[cut:]
                 self.faults.garbage_bytes = 0
-        try:
-            conn.sendall(data)
-            return True
-        except OSError:
-            return False
+        return link.send(data)
 
     # ----- measurements ---------------------------------------------------------------------
     def _revolution(self, t: float) -> int:
