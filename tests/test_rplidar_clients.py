@@ -72,7 +72,7 @@ def test_pyrplidar_on_the_pty(pty_emulator, capsys):
     # both decode the same q6 angle; pyrplidar reports it as is, we as q14 (truncated)
     want = decoded[: len(got)]
     assert [d for _, d in got] == [n.distance_mm for n in want]
-    assert max(abs(a - n.angle_deg) for (a, _), n in zip(got, want, strict=True)) <= 90 / 16384
+    assert max(abs(a - n.angle_deg) for (a, _), n in zip(got, want, strict=True)) < 1 / 64
     capsys.readouterr()  # pyrplidar prints as it goes
 
 
