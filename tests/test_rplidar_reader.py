@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from hilloc.devices.rplidar.audit import measure_line_noise
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.simulation import lab
@@ -217,3 +218,13 @@ def test_emulator_keeps_within_the_baud_rate(emulator):
     finally:
         reader.stop()
     assert 0.8 * 10000 < rate <= 1.05 * 115200 / 10  # 2000 nodes/s x 5 bytes, under 8N1 at 115200
+
+
+@pytest.mark.parametrize("mode", ["standard", "express"])
+def test_line_noise_never_yields_a_sample_that_was_not_sent(mode):
+    """The short version of benchmarks/bench_rplidar_garbage.py (20 s per mode there)."""
+    run = measure_line_noise(mode, seconds=3.0, rate_hz=8.0)
+    assert run.garbage_runs >= 10 and run.health.resyncs >= 5
+    assert run.audit.sent > 5000 and run.audit.never_sent == 0
+    # a garbage run costs about 3 standard nodes, or 2 capsules (64 samples) in express mode
+    assert run.audit.fraction_delivered > (0.97 if mode == "standard" else 0.85)

@@ -124,3 +124,16 @@ def test_express_real_capsules_decode_through_the_stream():
     want = [[n[0], n[1], n[2], 0] for capsule in EXPECTED for n in capsule]
     assert got == want and stream.bytes_dropped == 0
     assert [s.distance_mm * 4 for s in samples] == [n[3] for capsule in EXPECTED for n in capsule]
+
+
+def test_the_audit_finds_a_sample_that_was_never_sent():
+    from types import SimpleNamespace
+
+    from hilloc.devices.rplidar.audit import audit_standard
+
+    truth = [(0.0, 0.0, 1.0, 64 * 10, 4000), (0.01, 0.0, 1.0, 64 * 11, 4004)]
+    angles = -np.radians([10.0, 11.0, 36.703125])
+    scan = SimpleNamespace(angles_rad=angles, ranges_m=np.array([1.0, 1.001, 5.517]),
+                           sample_times_s=np.array([0.0, 0.01, 0.02]), t_start_s=0.0, t_end_s=0.02)  # fmt: skip
+    audit = audit_standard(truth, [scan])
+    assert (audit.delivered, audit.never_sent, audit.sent) == (3, 1, 2)
