@@ -159,6 +159,8 @@ class RPLidarEmulator:
         self.capsule_log: list[bytes | None] = []
         self.garbage_log: list[int] = []  # the length of every garbage run sent
         self.connections = 0
+        #: Every request received: (time, request), to see what a client asked.
+        self.requests: list[tuple[float, p.Request]] = []
         self.requests_abandoned = 0
         self.pty = pty
         self._pty_fds: tuple[int, int] | None = None
@@ -283,6 +285,7 @@ class RPLidarEmulator:
                 if chunk is None:
                     return
                 for request in parser.feed(chunk, now):
+                    self.requests.append((now, request))
                     scanning, reply = self._answer(request, scanning)
                     starts_scan = request.command in (p.Command.SCAN, p.Command.FORCE_SCAN, p.Command.EXPRESS_SCAN)
                     if starts_scan and reply is not None:
