@@ -7,7 +7,9 @@ The emulated A1 streams a scan of the lab while random runs of 1..--max-run byte
 inserted into the stream at random places, --rate runs a second; the real reader
 decodes it over a socket. Every delivered sample is looked up among those sent
 (``hilloc.devices.rplidar.audit``): "never sent" must be 0. "delivered" is the fraction of
-the samples with a return, sent while the scans were taken, that came out.
+the samples with a return, sent while the scans were taken, that came out; "mistimed"
+counts standard samples stamped more than 0.5 s from when they were sent (a loaded
+machine that starves the emulator's or the reader's thread).
 
 --decoder-events also feeds the standard-scan decoder alone with that many garbage runs
 in emulated nodes (no sockets, no clock), to estimate the rare rate at which a garbage
@@ -69,12 +71,13 @@ def main() -> None:
     args = parser.parse_args()
     print(f"line noise: {args.rate:g} runs/s of 1..{args.max_run} random bytes, {args.seconds:g} s per mode")
     print(f"{'mode':9} {'runs':>5} {'bytes':>6} {'scans':>5} {'sent':>7} {'delivered':>9} {'never sent':>10} "
-          f"{'resyncs':>7} {'dropped B':>9}")  # fmt: skip
+          f"{'mistimed':>8} {'resyncs':>7} {'dropped B':>9}")  # fmt: skip
     for mode in ("standard", "express"):
         run = measure_line_noise(mode, args.seconds, args.rate, args.max_run, args.seed)
         a, h = run.audit, run.health
         print(f"{mode:9} {run.garbage_runs:5d} {run.garbage_bytes:6d} {run.scans:5d} {a.sent:7d} "
-              f"{a.fraction_delivered:9.2%} {a.never_sent:10d} {h.resyncs:7d} {h.bytes_dropped:9d}")  # fmt: skip
+              f"{a.fraction_delivered:9.2%} {a.never_sent:10d} {a.mistimed:8d} {h.resyncs:7d} "
+              f"{h.bytes_dropped:9d}")  # fmt: skip
     if args.decoder_events:
         delivered, invented, count = decoder_sweep(args.decoder_events, args.max_run, args.seed)
         print(f"decoder alone: {args.decoder_events} garbage runs in {count} nodes: delivered {delivered / count:.2%}"

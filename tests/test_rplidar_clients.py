@@ -134,3 +134,10 @@ def test_lidar_conf_answers_follow_the_sdk_layout():
     finally:
         port.close()
         emu.close()
+
+
+def test_the_standalone_emulator_prints_its_port(capsys):
+    from hilloc.devices.rplidar.emulator import main
+
+    assert main(["--pty", "--seconds", "0.2"]) == 0
+    assert capsys.readouterr().out.startswith("/dev/pts/")

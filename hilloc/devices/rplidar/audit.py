@@ -1,9 +1,10 @@
 """Did the reader deliver only what the emulator sent? (for tests and benchmarks)
 
 Compares decoded scans with the emulator's logs, in the device's own units: a standard
-sample is (angle q6, distance q2) as sent within ``window_s`` of when it was decoded; an
-express sample is (angle q14, distance q2) as Slamtec's decoding of two capsules sent
-back to back gives it. A sample that matches nothing sent was invented by the reader.
+sample is (angle q6, distance q2) as sent; an express sample is (angle q14, distance q2)
+as Slamtec's decoding of two capsules sent back to back gives it. A sample that matches
+nothing sent was invented by the reader; a standard sample that matches only samples
+sent more than ``window_s`` from its time stamp is counted as mistimed.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class Audit:
     delivered: int  # samples in the scans
     never_sent: int  # of those, samples that match nothing sent
     sent: int  # samples with a return that the emulator sent while the scans were taken
+    mistimed: int = 0  # samples that match a sent one only far from their time stamp
 
     @property
     def fraction_delivered(self) -> float:
@@ -45,15 +47,18 @@ def audit_standard(truth_log, scans, window_s: float = 0.5) -> Audit:
     sent_at = defaultdict(list)
     for t, _, _, q6, q2 in truth_log:
         sent_at[(q6, q2)].append(t)
-    delivered = never_sent = 0
+    delivered = never_sent = mistimed = 0
     for scan in scans:
         q6 = np.round(_device_angle_deg(scan.angles_rad) * 64).astype(int) % p.FULL_TURN_Q6
         q2 = np.round(scan.ranges_m * 4000).astype(int)
         for a, d, t in zip(q6, q2, scan.sample_times_s, strict=True):
             delivered += 1
-            if not any(abs(t - ts) <= window_s for ts in sent_at.get((int(a), int(d)), ())):
+            times = sent_at.get((int(a), int(d)), ())
+            if not times:
                 never_sent += 1
-    return Audit(delivered, never_sent, _sent_during(truth_log, scans))
+            elif not any(abs(t - ts) <= window_s for ts in times):
+                mistimed += 1
+    return Audit(delivered, never_sent, _sent_during(truth_log, scans), mistimed)
 
 
 def audit_express(capsule_log, truth_log, scans) -> Audit:

@@ -8,19 +8,25 @@ speed, scan mode count, typical mode, and per mode its sample duration, maximum
 distance, answer type and name, as Slamtec's SDK 2.x reads them before it starts
 a scan); it ignores SET_MOTOR_PWM and unknown requests as the A1 does. A request
 cut short is given up after ``REQUEST_TIMEOUT_S`` (``protocol.RequestParser``).
-Ranges come from ray casting a ``Scene`` at each sample's time from the lidar's true pose, with noise drawn inside
-(``bearing_bound_rad``, ``range_bound_m``), quantised as the device does.
-Bytes leave no faster than 115200 baud allows, at the A1's sample and
-rotation rates. Faults can be injected while it runs: unplug, garbage,
-stall, truncated packets.
+Ranges come from ray casting a ``Scene`` at each sample's time from the lidar's
+true pose, with noise drawn inside (``bearing_bound_rad``, ``range_bound_m``),
+quantised as the device does. Bytes leave no faster than 115200 baud allows, at
+the A1's sample and rotation rates. Faults can be injected while it runs: unplug,
+garbage, line noise, stall, truncated packets.
+
+Standalone, for a client that wants a serial device (Slamtec's ``ultra_simple``,
+pyrplidar, a terminal)::
+
+    python -m hilloc.devices.rplidar.emulator --pty      # prints the port, e.g. /dev/pts/3
 
 The motor: on a real A1 the USB adapter's DTR line drives it. A TCP socket
-carries no DTR (pyserial's socket:// ignores it), so this emulator spins
-whenever a client is connected.
+carries no DTR (pyserial's socket:// ignores it) and a pty has no modem lines,
+so this emulator spins whenever it is asked to scan.
 """
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import math
 import os
@@ -35,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hilloc.devices.rplidar import protocol as p
+from hilloc.simulation import lab
 from hilloc.simulation.scans import beam_direction
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
@@ -427,3 +434,24 @@ class RPLidarEmulator:
         distances = [q2 & 0xFFFC for _, q2 in reported]
         cabins = tuple(p.Cabin(distances[2 * k], distances[2 * k + 1], 0) for k in range(16))
         return p.ExpressCapsule(reported[0][0], first, cabins).encode()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Serve one emulated lab lidar on a pty or a TCP port until Ctrl-C (or ``--seconds``)."""
+    parser = argparse.ArgumentParser(prog="python -m hilloc.devices.rplidar.emulator", description=main.__doc__)
+    parser.add_argument("--pty", action="store_true", help="serve a pseudo-terminal instead of a TCP port")
+    parser.add_argument("--seconds", type=float, default=None, help="stop after this long (default: Ctrl-C)")
+    args = parser.parse_args(argv)
+    emulator = RPLidarEmulator(Scene(), lab.LIDAR_POSES[0], bytes(range(16)), pty=args.pty)
+    print(emulator.start(), flush=True)
+    try:
+        emulator._stop.wait(args.seconds)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
