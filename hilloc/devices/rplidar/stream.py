@@ -20,7 +20,9 @@ delivered only when both of its ends are confirmed:
 ``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
 node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg. About one
 node before a garbage run and two after it are the price: their far ends cannot be
-told from garbage.
+told from garbage. What remains: a run of exactly 5 bytes that lands inside the chain
+and happens to read as a node continuous with both neighbours (measured: 1.1e-4
+invented samples per random run of 1-40 bytes, ``benchmarks/bench_rplidar_garbage.py``).
 
 Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
 Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
