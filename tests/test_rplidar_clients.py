@@ -43,6 +43,8 @@ def test_pyrplidar_on_the_pty(pty_emulator, capsys):
         assert info.serialnumber == SERIAL.hex().upper()
         health = lidar.get_health()
         assert (health.status, health.error_code) == (0, 0)
+        rate = lidar.get_samplerate()
+        assert (rate.t_standard, rate.t_express) == (500, 250)
         modes = lidar.get_scan_modes()
         assert [(m.name, m.us_per_sample / 256, m.max_distance / 256, m.ans_type) for m in modes] == [
             ("Standard", 500, 12, 0x81),
