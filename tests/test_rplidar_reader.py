@@ -228,3 +228,17 @@ def test_line_noise_never_yields_a_sample_that_was_not_sent(mode):
     assert run.audit.sent > 3000 and run.audit.never_sent == 0
     # a garbage run costs about 3 standard nodes (of 2000/s), or 2 capsules (64 of 4000 samples/s)
     assert run.audit.fraction_delivered > (0.95 if mode == "standard" else 0.75)
+
+
+def test_a_lost_start_flag_does_not_merge_two_turns():
+    reader = RPLidarReader("lidar1", "socket://127.0.0.1:9", queue_size=8)
+    nodes = []
+    for turn in range(3):
+        for k in range(360):
+            angle = (k + 0.5) % 360 if turn != 2 else (k + 359.9) % 360  # turn 2: flagged just before 360
+            start = k == 0 and turn != 1  # turn 1's flagged node was lost
+            nodes.append((start, 47, angle, 1000.0, turn + k / 360))
+    nodes.append((True, 47, 0.2, 1000.0, 3.0))
+    reader._assemble(nodes, None, "S")
+    scans = [reader.frames.get_nowait() for _ in range(reader.frames.qsize())]
+    assert [len(s) for s in scans] == [360, 360, 360]

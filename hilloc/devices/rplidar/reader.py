@@ -38,6 +38,7 @@ from hilloc.devices.rplidar.stream import ExpressScanStream, StandardScanStream
 from hilloc.devices.threaded import DeviceReader
 
 BYTES_PER_SECOND = p.BAUD_RATE / 10
+_MIN_NODES_BEFORE_WRAP = 16
 
 
 class DeviceError(RuntimeError):
@@ -71,6 +72,8 @@ class _Revolution:
     distances_mm: list[float] = field(default_factory=list)
     quality: list[int] = field(default_factory=list)
     times: list[float] = field(default_factory=list)
+    nodes: int = 0  # with the invalid ones
+    last_angle_deg: float = 0.0
 
 
 class RPLidarReader(DeviceReader[LidarScan]):
@@ -239,12 +242,21 @@ class RPLidarReader(DeviceReader[LidarScan]):
     def _assemble(self, nodes, revolution: _Revolution | None, serial_hex: str) -> _Revolution | None:
         invalid = 0
         for start, quality, angle_deg, distance_mm, t in nodes:
-            if start:
+            # A turn ends at the start flag; if the flagged node was lost to garbage, where the
+            # angle goes back past 0 deg (a few nodes in, so a flag just before 360 counts once).
+            wrapped = (
+                revolution is not None
+                and revolution.nodes > _MIN_NODES_BEFORE_WRAP
+                and angle_deg < revolution.last_angle_deg - 180.0
+            )
+            if start or wrapped:
                 if revolution is not None and revolution.times:
                     self._emit(revolution, serial_hex)
                 revolution = _Revolution()
             if revolution is None:
                 continue  # the partial revolution before the first start flag
+            revolution.nodes += 1
+            revolution.last_angle_deg = angle_deg
             if distance_mm == 0:
                 invalid += 1
                 continue

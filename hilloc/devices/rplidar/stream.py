@@ -18,7 +18,8 @@ delivered only when both of its ends are confirmed:
 
 "Continuous" is what a spinning head produces: the angle steps by
 ``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
-node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg. About one
+node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg and follows
+one without it. About one
 node before a garbage run and two after it are the price: their far ends cannot be
 told from garbage. What remains: a run of exactly 5 bytes that lands inside the chain
 and happens to read as a node continuous with both neighbours (measured: 1.1e-4
@@ -93,7 +94,10 @@ def _continuous(before: tuple[bool, int], after: tuple[bool, int]) -> bool:
         step -= p.FULL_TURN_Q6
     if not -_BACK_Q6 <= step <= _STEP_Q6:
         return False
-    return not after[0] or min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
+    if not after[0]:
+        return True
+    # a start flag comes once a turn, near 0 deg: never on two nodes in a row
+    return not before[0] and min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
 
 
 class StandardScanStream:
