@@ -242,3 +242,13 @@ def test_a_lost_start_flag_does_not_merge_two_turns():
     reader._assemble(nodes, None, "S")
     scans = [reader.frames.get_nowait() for _ in range(reader.frames.qsize())]
     assert [len(s) for s in scans] == [360, 360, 360]
+
+
+def test_a_node_read_past_0_deg_before_the_flag_does_not_split_a_turn():
+    reader = RPLidarReader("lidar1", "socket://127.0.0.1:9", queue_size=8)
+    nodes = [(k == 0, 47, k + 0.5, 1000.0, k / 360) for k in range(360)]
+    nodes += [(False, 47, 0.3, 1000.0, 1.0)]  # bearing noise: already past 0 deg ...
+    nodes += [(k == 0, 47, k + 0.9, 1000.0, 1 + (k + 1) / 360) for k in range(360)]  # ... then the flag
+    nodes.append((True, 47, 0.2, 1000.0, 3.0))
+    reader._assemble(nodes, None, "S")
+    assert [len(reader.frames.get_nowait()) for _ in range(reader.frames.qsize())] == [360, 361]

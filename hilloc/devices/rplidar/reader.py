@@ -74,6 +74,7 @@ class _Revolution:
     times: list[float] = field(default_factory=list)
     nodes: int = 0  # with the invalid ones
     last_angle_deg: float = 0.0
+    from_wrap: bool = False  # begun where the angle passed 0 deg, not at a start flag
 
 
 class RPLidarReader(DeviceReader[LidarScan]):
@@ -249,10 +250,16 @@ class RPLidarReader(DeviceReader[LidarScan]):
                 and revolution.nodes > _MIN_NODES_BEFORE_WRAP
                 and angle_deg < revolution.last_angle_deg - 180.0
             )
-            if start or wrapped:
+            # With bearing noise the node before the flagged one may already read past 0 deg:
+            # the flag then belongs to the turn the wrap began.
+            flag_of_this_turn = (
+                start and revolution is not None and revolution.from_wrap
+                and revolution.nodes <= _MIN_NODES_BEFORE_WRAP
+            )  # fmt: skip
+            if (start and not flag_of_this_turn) or wrapped:
                 if revolution is not None and revolution.times:
                     self._emit(revolution, serial_hex)
-                revolution = _Revolution()
+                revolution = _Revolution(from_wrap=not start)
             if revolution is None:
                 continue  # the partial revolution before the first start flag
             revolution.nodes += 1
