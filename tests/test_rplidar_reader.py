@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from hilloc.devices.rplidar.audit import measure_line_noise
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.simulation import lab
@@ -217,3 +218,37 @@ def test_emulator_keeps_within_the_baud_rate(emulator):
     finally:
         reader.stop()
     assert 0.8 * 10000 < rate <= 1.05 * 115200 / 10  # 2000 nodes/s x 5 bytes, under 8N1 at 115200
+
+
+@pytest.mark.parametrize("mode", ["standard", "express"])
+def test_line_noise_never_yields_a_sample_that_was_not_sent(mode):
+    """The short version of benchmarks/bench_rplidar_garbage.py (20 s per mode there)."""
+    run = measure_line_noise(mode, seconds=3.0, rate_hz=8.0)
+    assert run.garbage_runs >= 10 and run.health.resyncs >= 5
+    assert run.audit.sent > 3000 and run.audit.never_sent == 0
+    # a garbage run costs about 3 standard nodes (of 2000/s), or 2 capsules (64 of 4000 samples/s)
+    assert run.audit.fraction_delivered > (0.95 if mode == "standard" else 0.75)
+
+
+def test_a_lost_start_flag_does_not_merge_two_turns():
+    reader = RPLidarReader("lidar1", "socket://127.0.0.1:9", queue_size=8)
+    nodes = []
+    for turn in range(3):
+        for k in range(360):
+            angle = (k + 0.5) % 360 if turn != 2 else (k + 359.9) % 360  # turn 2: flagged just before 360
+            start = k == 0 and turn != 1  # turn 1's flagged node was lost
+            nodes.append((start, 47, angle, 1000.0, turn + k / 360))
+    nodes.append((True, 47, 0.2, 1000.0, 3.0))
+    reader._assemble(nodes, None, "S")
+    scans = [reader.frames.get_nowait() for _ in range(reader.frames.qsize())]
+    assert [len(s) for s in scans] == [360, 360, 360]
+
+
+def test_a_node_read_past_0_deg_before_the_flag_does_not_split_a_turn():
+    reader = RPLidarReader("lidar1", "socket://127.0.0.1:9", queue_size=8)
+    nodes = [(k == 0, 47, k + 0.5, 1000.0, k / 360) for k in range(360)]
+    nodes += [(False, 47, 0.3, 1000.0, 1.0)]  # bearing noise: already past 0 deg ...
+    nodes += [(k == 0, 47, k + 0.9, 1000.0, 1 + (k + 1) / 360) for k in range(360)]  # ... then the flag
+    nodes.append((True, 47, 0.2, 1000.0, 3.0))
+    reader._assemble(nodes, None, "S")
+    assert [len(reader.frames.get_nowait()) for _ in range(reader.frames.qsize())] == [360, 361]

@@ -1,0 +1,254 @@
+"""Scan byte streams -> measurements, with resynchronisation that never invents a sample.
+
+Pure: bytes in, samples out, no clock and no I/O. Each sample carries its stream
+position (bytes since the scan's response descriptor) so the reader can stamp it.
+
+Standard scans (5-byte nodes) carry little redundancy: two check bits and an angle
+below 360 deg pass by chance for 18 % of random 5-byte windows. So a node is
+delivered only when both of its ends are confirmed:
+
+* its start: it begins right after the descriptor, or right after a delivered
+  node, or right after the first node of a new run (after a resync, a run of
+  ``RESYNC_CONFIRM_NODES`` + 1 valid, continuous nodes; its first nodes may be
+  garbage that happens to line up, so ``RESYNC_BOUNDARY_NODES`` of them only mark
+  the boundary and are not delivered);
+* its end: the two nodes after it are valid and continuous with it, or the one
+  after it is and its range is within ``TAIL_RANGE_STEP_M`` of the node before
+  (the last node before a garbage run may have garbage for distance bytes).
+
+"Continuous" is what a spinning head produces: the angle steps by
+``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
+node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg and follows
+one without it. About one
+node before a garbage run and two after it are the price: their far ends cannot be
+told from garbage. What remains: a run of exactly 5 bytes that lands inside the chain
+and happens to read as a node continuous with both neighbours (measured: 1.1e-4
+invented samples per random run of 1-40 bytes, ``benchmarks/bench_rplidar_garbage.py``).
+
+Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
+Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
+angle, and the chain is reset by any bad byte or capsule: samples come only from
+two capsules that were adjacent on the wire, both valid, start angles below
+360 deg and at most ``MAX_CAPSULE_SPAN_DEG`` apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hilloc.devices.rplidar import protocol as p
+
+#: Largest forward angle step between consecutive standard nodes: an A1 at 10 Hz and
+#: 2 k samples/s steps 1.8 deg; the rest is room for bearing noise.
+MAX_ANGLE_STEP_DEG = 6.0
+#: Largest backward step (bearing noise of two neighbours in opposite directions).
+MAX_ANGLE_BACK_DEG = 3.0
+#: A node flagged as the start of a revolution lies this close to 0 deg.
+START_FLAG_WINDOW_DEG = 10.0
+#: Largest angle two consecutive capsules' start angles may differ by (32 samples at
+#: 4 k samples/s are 29 deg at 10 Hz).
+MAX_CAPSULE_SPAN_DEG = 60.0
+
+#: Nodes after a resync candidate that must line up before it is taken: a view of real
+#: nodes shifted by 1-4 bytes passes one node's checks often (the angle's high byte in
+#: place of the flags, smooth distances in place of the angle), but rarely six in a row.
+RESYNC_CONFIRM_NODES = 6
+#: Nodes at the head of a new run that only mark its boundary (one garbage window passes
+#: for a node continuous with the next about one time in 300; two in a row, 1e-5).
+RESYNC_BOUNDARY_NODES = 2
+#: The last node before a break is kept only within this range of the node before it (m).
+TAIL_RANGE_STEP_M = 0.1
+
+_STEP_Q6 = round(MAX_ANGLE_STEP_DEG * 64)
+_BACK_Q6 = round(MAX_ANGLE_BACK_DEG * 64)
+_START_Q6 = round(START_FLAG_WINDOW_DEG * 64)
+_SPAN_Q6 = round(MAX_CAPSULE_SPAN_DEG * 64)
+_TAIL_RANGE_Q2 = round(TAIL_RANGE_STEP_M * 4000)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One decoded measurement: device units (clockwise degrees, millimetres) and the stream
+    position (bytes) at which its data was complete."""
+
+    start: bool
+    quality: int
+    angle_deg: float
+    distance_mm: float
+    position: float
+
+
+def _node_fields(buf: bytearray, i: int) -> tuple[bool, int] | None:
+    """(start flag, angle q6) of a node passing the protocol's checks, else None."""
+    if not p.ScanNode.is_valid_frame(buf, i):
+        return None
+    angle_q6 = (buf[i + 1] >> 1) | (buf[i + 2] << 7)
+    if angle_q6 >= p.FULL_TURN_Q6:
+        return None
+    return bool(buf[i] & 1), angle_q6
+
+
+def _continuous(before: tuple[bool, int], after: tuple[bool, int]) -> bool:
+    step = (after[1] - before[1]) % p.FULL_TURN_Q6
+    if step > p.FULL_TURN_Q6 // 2:
+        step -= p.FULL_TURN_Q6
+    if not -_BACK_Q6 <= step <= _STEP_Q6:
+        return False
+    if not after[0]:
+        return True
+    # a start flag comes once a turn, near 0 deg: never on two nodes in a row
+    return not before[0] and min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
+
+
+class StandardScanStream:
+    """Standard-scan nodes from a byte stream that starts right after the SCAN descriptor."""
+
+    def __init__(self) -> None:
+        self.bytes_dropped = 0
+        self.resyncs = 0
+        self._buffer = bytearray()
+        self._base = 0  # stream position of _buffer[0]
+        self._next = 0  # position where the next node starts if the stream is aligned
+        self._last: tuple[bool, int] | None = None  # the node delivered last, ending at _next
+        self._last_distance_q2 = 0
+        self._scan = 0  # position of the next candidate node
+
+    @property
+    def position(self) -> int:
+        """Bytes fed so far."""
+        return self._base + len(self._buffer)
+
+    @staticmethod
+    def _chain(buf: bytearray, i: int, ahead: int, before: tuple[bool, int] | None) -> bool:
+        """Whether the node at i and the ``ahead`` nodes after it are valid and continuous
+        (with ``before`` too, when given)."""
+        previous = before
+        for k in range(ahead + 1):
+            fields = _node_fields(buf, i + k * p.ScanNode.SIZE)
+            if fields is None or (previous is not None and not _continuous(previous, fields)):
+                return False
+            previous = fields
+        return True
+
+    def _range_close(self, buf: bytearray, i: int) -> bool:
+        distance_q2 = buf[i + 3] | (buf[i + 4] << 8)
+        if distance_q2 == 0 or self._last_distance_q2 == 0:
+            return distance_q2 == self._last_distance_q2
+        return abs(distance_q2 - self._last_distance_q2) <= _TAIL_RANGE_Q2
+
+    def feed(self, data: bytes) -> list[Sample]:
+        buf = self._buffer
+        buf += data
+        size = p.ScanNode.SIZE
+        samples: list[Sample] = []
+        i = self._scan - self._base
+        while True:
+            aligned = self._base + i == self._next
+            if aligned and self._last is not None:
+                if len(buf) - i < 3 * size:
+                    break
+                # The node after this one confirms where this one ends; if the node after that
+                # does not line up, this may be the last node before a garbage run whose
+                # distance bytes are garbage already: take it only if its range is plausible.
+                ok = self._chain(buf, i, 2, self._last) or (
+                    self._chain(buf, i, 1, self._last) and self._range_close(buf, i)
+                )
+                if not ok:
+                    i += 1
+                    continue
+            else:
+                if len(buf) - i < (RESYNC_CONFIRM_NODES + 1) * size:
+                    break
+                if not self._chain(buf, i, RESYNC_CONFIRM_NODES, None):
+                    i += 1
+                    continue
+                if not aligned:
+                    # A new run: its first node's start is not confirmed (it may begin with
+                    # garbage that passes for a node continuous with the next), so its first
+                    # RESYNC_BOUNDARY_NODES only mark the boundary and are not delivered.
+                    boundary = i + (RESYNC_BOUNDARY_NODES - 1) * size
+                    self.bytes_dropped += self._base + boundary + size - self._next
+                    self.resyncs += 1
+                    self._next = self._base + boundary + size
+                    self._last = _node_fields(buf, boundary)
+                    self._last_distance_q2 = buf[boundary + 3] | (buf[boundary + 4] << 8)
+                    i = boundary + size
+                    continue
+            here = _node_fields(buf, i)
+            start = self._base + i
+            if start != self._next:
+                self.bytes_dropped += start - self._next
+                self.resyncs += 1
+            node = p.ScanNode.decode(buf, i)
+            samples.append(Sample(node.start, node.quality, node.angle_deg, node.distance_mm, start + size))
+            self._next = start + size
+            self._last = here
+            self._last_distance_q2 = node.distance_q2
+            i += size
+        self._scan = self._base + i
+        keep_from = i
+        del buf[:keep_from]
+        self._base += keep_from
+        return samples
+
+
+class ExpressScanStream:
+    """Legacy express capsules from a byte stream that starts right after the descriptor."""
+
+    def __init__(self) -> None:
+        self.bytes_dropped = 0
+        self.resyncs = 0
+        self.chain_resets = 0
+        self._buffer = bytearray()
+        self._base = 0
+        self._next = 0  # where the next capsule starts if the stream is aligned
+        self._previous: tuple[p.ExpressCapsule, int] | None = None  # capsule, end position
+
+    @property
+    def position(self) -> int:
+        return self._base + len(self._buffer)
+
+    def feed(self, data: bytes) -> list[Sample]:
+        buf = self._buffer
+        buf += data
+        size = p.ExpressCapsule.SIZE
+        samples: list[Sample] = []
+        i = 0
+        while len(buf) - i >= size:
+            capsule = self._capsule_at(buf, i)
+            if capsule is None:
+                i += 1
+                continue
+            start = self._base + i
+            if start != self._next:
+                self.bytes_dropped += start - self._next
+                self.resyncs += 1
+            end = start + size
+            previous = self._previous
+            if capsule.new_scan or previous is None or previous[1] != start or not self._span_ok(previous[0], capsule):
+                if previous is not None:
+                    self.chain_resets += 1  # the previous capsule's samples need this one: lost
+            else:
+                nodes = p.capsule_nodes(previous[0], capsule)
+                for k, n in enumerate(nodes):
+                    position = previous[1] + (end - previous[1]) * k / len(nodes)
+                    samples.append(Sample(n.start, n.quality, n.angle_deg, n.distance_mm, position))
+            self._previous = (capsule, end)
+            self._next = end
+            i += size
+        del buf[:i]
+        self._base += i
+        return samples
+
+    @staticmethod
+    def _capsule_at(buf: bytearray, i: int) -> p.ExpressCapsule | None:
+        if not p.ExpressCapsule.is_valid_frame(buf, i):
+            return None
+        try:
+            return p.ExpressCapsule.decode(buf, i)
+        except p.ProtocolError:  # start angle out of range
+            return None
+
+    @staticmethod
+    def _span_ok(previous: p.ExpressCapsule, current: p.ExpressCapsule) -> bool:
+        return (current.start_angle_q6 - previous.start_angle_q6) % p.FULL_TURN_Q6 <= _SPAN_Q6
