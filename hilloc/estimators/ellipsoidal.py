@@ -1,0 +1,530 @@
+"""The ellipsoidal set-valued filter of Calafiore 2005 (Theorems 1-2, Sec. III-C, Appendix C).
+
+The state is one ellipsoid E(x, P) that contains the true state if every noise is inside
+its bound and every linearization error inside its bound. ``predict`` solves the SDP of
+Theorem 1 (eq. 6-7), ``update`` the SDP of Theorem 2 (eq. 12-14), each minimising tr P,
+with cvxpy and Clarabel (SCS as fallback) on a parametrized problem compiled once per size.
+
+Linearization errors (Appendix C). The remainder of the first-order expansion about the
+centre is written R(x) = L p with ||p|| <= ||W (x - x_hat)||; the paper's form is W = I and
+L = sqrt(r)/2 ||E|| diag(m_i), m_i bounding the Hessian norms over the ellipsoid
+(``appendix_c_remainder``). A model may give a tighter (L, W) it can prove; the
+S-procedure and both theorems carry over unchanged with E^T E replaced by E^T W^T W E in
+Omega. Default: the remainder is bounded (a guarantee). ``paper_mode`` sets L_a = L_c = 0
+as Sec. IV does; such steps are marked not guaranteed unless the model is linear.
+
+Every solve is checked a posteriori: with the solver's multipliers tau the LMI holds iff
+the Schur complement P - X S(tau)^{-1} X^T is PSD and S(tau) > 0. A deficit is covered by
+inflating P (counted); a non-optimal status is never taken as is (the same check, counted);
+multipliers that admit no verified P fall back to a sound outer bound (prediction: the
+Minkowski sum of the three terms; update: the prediction is carried). Where the remainder
+is zero the optimum has a closed form (``hilloc.estimators.ellipsoids``), used by default.
+
+Fault detection (remark after Theorem 2): an update whose feasible set is empty (proved
+by the data, or an SDP answering infeasible or with tr P numerically 0) is a measurement
+fault: the datum is dropped, the prediction carried over, and the status says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Protocol
+
+import numpy as np
+import scipy.linalg
+
+from hilloc.estimators.ellipsoids import Ellipsoid, intersect_slab, minkowski_outer
+
+# P is always grown by (deficit + VERIFY_MARGIN tr P) I, deficit = max(0, -lambda_min(Schur complement)),
+# so the reported ellipsoid holds with margin; a deficit above VERIFY_TOLERANCE tr P (beyond the
+# solvers' ~1e-8 accuracy) is counted as an inflation.
+VERIFY_TOLERANCE = 1e-6
+VERIFY_MARGIN = 1e-9
+# tr P below this fraction of the predicted trace is "numerically zero" (the paper's fault rule).
+FAULT_TRACE_FRACTION = 1e-9
+
+
+@dataclass(frozen=True)
+class Remainder:
+    """The linearization error bound: R(x) = L p for some ||p|| <= ||W (x - x_hat)||."""
+
+    L: np.ndarray  # (outputs, m)
+    W: np.ndarray  # (k, n)
+
+
+def appendix_c_remainder(hessian_bounds: np.ndarray, ellipsoid: Ellipsoid) -> Remainder:
+    """Appendix C: L = sqrt(r)/2 ||E|| diag(m_1..m_r), W = I, where m_i >= ||Hessian of f_i||
+    over the ellipsoid (r outputs; the paper's sqrt(n) for r = n)."""
+    m = np.asarray(hessian_bounds, dtype=float).reshape(-1)
+    if np.any(m < 0) or not np.all(np.isfinite(m)):
+        raise ValueError(f"appendix_c_remainder: Hessian bounds must be finite and >= 0, got {m}")
+    scale = math.sqrt(m.size) / 2.0 * ellipsoid.spectral_radius
+    return Remainder(np.diag(scale * m), np.eye(ellipsoid.dim))
+
+
+class ProcessModel(Protocol):
+    """x+ = f(x, u) + B w, ||w|| <= 1 (eq. 1)."""
+
+    def linearize(self, x: np.ndarray, dt_s: float, control) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f(x, u), A = df/dx, B) at x."""
+        ...
+
+    def remainder(self, ellipsoid: Ellipsoid, dt_s: float, control) -> Remainder | None:
+        """The bound on f's linearization error over ``ellipsoid``; None: f is affine in x."""
+        ...
+
+
+class MeasurementModel(Protocol):
+    """y = h(x) + D v, ||v|| <= 1 (eq. 2)."""
+
+    def linearize(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(h(x), C = dh/dx) at x."""
+        ...
+
+    def noise(self) -> np.ndarray:
+        """D."""
+        ...
+
+    def residual(self, y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
+        """y - y_hat (wrapped, for angles)."""
+        ...
+
+    def remainder(self, ellipsoid: Ellipsoid) -> Remainder | None:
+        """The bound on h's linearization error over ``ellipsoid``; None: h is affine."""
+        ...
+
+
+@dataclass(frozen=True)
+class EllipsoidalConfig:
+    """``method``: "auto" (closed form where the remainder is zero, SDP otherwise), "sdp"
+    (always the SDP), or "closed-form" (always; a nonzero remainder is then covered by a
+    looser but sound bound: a third Minkowski term, or the slab widened by L max||W dx||).
+    ``paper_mode``: L_a = L_c = 0 as in Sec. IV (not guaranteed for nonlinear models)."""
+
+    method: str = "auto"
+    paper_mode: bool = False
+    solver: str = "CLARABEL"
+    fallback_solver: str = "SCS"
+
+    def __post_init__(self) -> None:
+        if self.method not in ("auto", "sdp", "closed-form"):
+            raise ValueError(f"EllipsoidalConfig.method must be auto, sdp or closed-form, got {self.method!r}")
+
+
+@dataclass(frozen=True)
+class EllipsoidalState:
+    """The current set; ``guaranteed`` is False once a step used an unbounded remainder."""
+
+    ellipsoid: Ellipsoid
+    guaranteed: bool = True
+
+
+@dataclass(frozen=True)
+class EllipsoidStepStatus:
+    """The outcome of one predict or update.
+
+    ``ok`` is False for a measurement fault (the datum was dropped, the prediction kept);
+    ``method`` names the path ("closed-form", "sdp:CLARABEL", "sdp:SCS", "fallback",
+    "carried"); ``inflated`` is True when the a-posteriori check had to grow the solver's P.
+    """
+
+    ok: bool
+    method: str
+    guaranteed: bool
+    verified: bool = True
+    inflated: bool = False
+    fault: str | None = None
+
+
+@dataclass
+class FilterCounters:
+    """Counts of the events the issue asks to be counted."""
+
+    solves: int = 0
+    inflated: int = 0
+    non_optimal: int = 0
+    solver_fallbacks: int = 0
+    unverified: int = 0
+    faults: int = 0
+    not_guaranteed_steps: int = 0
+    events: list[str] = field(default_factory=list)
+
+
+class EllipsoidalFilter:
+    """Calafiore's robust set-valued nonlinear filter, as a plain estimator object::
+
+        filt = EllipsoidalFilter(process, Ellipsoid(x0, P0))
+        filt.predict(dt_s, control)
+        status = filt.update(y, measurement_model)
+        filt.state.ellipsoid  # contains the truth while the bounds hold
+    """
+
+    def __init__(self, process: ProcessModel, initial: Ellipsoid, config: EllipsoidalConfig | None = None) -> None:
+        self.process = process
+        self.config = config or EllipsoidalConfig()
+        self.counters = FilterCounters()
+        self._state = EllipsoidalState(initial, True)
+
+    @property
+    def state(self) -> EllipsoidalState:
+        return self._state
+
+    def reinitialize(self, ellipsoid: Ellipsoid) -> None:
+        """Start over from a set known to contain the state (guarantee restored)."""
+        self._state = EllipsoidalState(ellipsoid, True)
+
+    def restore(self, state: EllipsoidalState) -> None:
+        self._state = state
+
+    # ----- prediction (Theorem 1) --------------------------------------------------------
+    def predict(self, dt_s: float, control=None) -> EllipsoidStepStatus:
+        """E(k+1|k) from eq. (6)-(7): contains f(x, u) + B w for every x in E(k), ||w|| <= 1."""
+        if not (dt_s >= 0 and math.isfinite(dt_s)):
+            raise ValueError(f"predict needs a finite dt_s >= 0, got {dt_s}")
+        prior = self._state.ellipsoid
+        f_hat, a, b = self.process.linearize(prior.center, dt_s, control)
+        remainder = self.process.remainder(prior, dt_s, control)
+        guaranteed = True
+        if remainder is not None and self.config.paper_mode:
+            remainder, guaranteed = None, False
+        e = prior.factor
+        ae = a @ e
+        if remainder is None and self.config.method != "sdp":
+            shape = minkowski_outer([ae @ ae.T, b @ b.T])
+            return self._set(Ellipsoid(f_hat, shape), EllipsoidStepStatus(True, "closed-form", guaranteed))
+        if remainder is not None and self.config.method == "closed-form":
+            return self._set(Ellipsoid(f_hat, _three_term_outer(ae, b, remainder, e)),
+                             EllipsoidStepStatus(True, "closed-form", guaranteed))  # fmt: skip
+        lmat = remainder.L if remainder is not None else np.zeros((prior.dim, 1))
+        wmat = remainder.W if remainder is not None else np.zeros((1, prior.dim))
+        we = wmat @ e
+        sdp = _prediction_sdp(prior.dim, b.shape[1], lmat.shape[1], self.config.solver, self.config.fallback_solver)
+        solved = sdp.solve(ae, b, lmat, we.T @ we)
+        self.counters.solves += 1
+        shape, status = self._verified_prediction(solved, ae, b, lmat, we.T @ we, guaranteed)
+        if shape is None:
+            shape = _three_term_outer(ae, b, remainder, e) if remainder is not None else minkowski_outer(
+                [ae @ ae.T, b @ b.T]
+            )
+        return self._set(Ellipsoid(f_hat, shape), status)
+
+    def _verified_prediction(self, solved, ae, b, lmat, g, guaranteed):
+        if solved.status is None:
+            self.counters.unverified += 1
+            return None, EllipsoidStepStatus(True, "fallback", guaranteed, verified=False)
+        self._count_solve(solved)
+        tz, tw, ta = solved.taus
+        total = tz + tw
+        if total > 1.0:  # scaling the multipliers down keeps the LMI's structure, grows P
+            tz, tw, ta = tz / total, tw / total, ta / total
+        n = ae.shape[0]
+        # A block whose columns of X are zero constrains nothing (S is block diagonal): leave it out.
+        blocks, columns = [], [ae]
+        if not np.any(lmat):
+            ta = 0.0
+        blocks.append(tz * np.eye(n) - ta * g)
+        if np.any(b):
+            blocks.append(tw * np.eye(b.shape[1]))
+            columns.append(b)
+        if np.any(lmat):
+            blocks.append(ta * np.eye(lmat.shape[1]))
+            columns.append(lmat)
+        x = np.hstack(columns)
+        shape, inflated = _schur_verified(solved.P, x, scipy.linalg.block_diag(*blocks))
+        if shape is None:
+            self.counters.unverified += 1
+            return None, EllipsoidStepStatus(True, "fallback", guaranteed, verified=False)
+        if inflated:
+            self.counters.inflated += 1
+        return shape, EllipsoidStepStatus(True, solved.method, guaranteed, inflated=inflated)
+
+    # ----- measurement update (Theorem 2) -------------------------------------------------
+    def update(self, y: np.ndarray, model: MeasurementModel) -> EllipsoidStepStatus:
+        """E(k+1) from eq. (12)-(14): contains every x of E(k+1|k) compatible with y."""
+        prior = self._state.ellipsoid
+        y = np.atleast_1d(np.asarray(y, dtype=float))
+        h_hat, c = model.linearize(prior.center)
+        innovation = np.atleast_1d(model.residual(y, h_hat))
+        dmat = np.atleast_2d(model.noise())
+        remainder = model.remainder(prior)
+        guaranteed = self._state.guaranteed
+        if remainder is not None and self.config.paper_mode:
+            remainder, guaranteed = None, False
+        e = prior.factor
+        if _provably_empty(innovation, c @ e, dmat, remainder, e):
+            return self._fault(prior, "closed-form", f"innovation {_fmt(innovation)} outside every bound")
+        scalar = y.size == 1 and dmat.size == 1
+        if scalar and self.config.method != "sdp" and (remainder is None or self.config.method == "closed-form"):
+            half = abs(float(dmat[0, 0]))
+            if remainder is not None:
+                half += float(np.linalg.norm(remainder.L, 2)) * float(np.linalg.norm(remainder.W @ e, 2))
+            result = intersect_slab(prior, c[0], float(innovation[0]), half)
+            if result.ellipsoid is None:
+                return self._fault(prior, "closed-form", f"innovation {_fmt(innovation)} outside the slab")
+            return self._set_update(result.ellipsoid, EllipsoidStepStatus(True, "closed-form", guaranteed))
+        # No remainder: no p in xi (a free p would make S singular at the optimum).
+        lmat = remainder.L if remainder is not None else np.zeros((y.size, 0))
+        wmat = remainder.W if remainder is not None else np.zeros((0, prior.dim))
+        phi_y = np.hstack([-innovation.reshape(-1, 1), c @ e, dmat, lmat])
+        psi = scipy.linalg.null_space(phi_y)
+        n, nv, m = prior.dim, dmat.shape[1], lmat.shape[1]
+        we = wmat @ e
+        omegas = _update_omegas(n, nv, m, we.T @ we)
+        s_blocks = [psi.T @ om @ psi for om in omegas]
+        x_lin = e @ psi[1 : 1 + n]
+        sdp = _update_sdp(n, psi.shape[1], self.config.solver, self.config.fallback_solver)
+        solved = sdp.solve(psi[0:1], x_lin, s_blocks)
+        self.counters.solves += 1
+        if solved.status == "infeasible":
+            return self._fault(prior, solved.method, "the update SDP is infeasible")
+        if solved.status is None:
+            self.counters.unverified += 1
+            return self._carry(prior, "no solver answered")
+        self._count_solve(solved)
+        if float(np.trace(solved.P)) < FAULT_TRACE_FRACTION * prior.trace:
+            return self._fault(prior, solved.method, "tr P numerically zero")
+        x = np.outer(solved.d, psi[0]) + x_lin
+        shape, inflated = _update_verified(solved.P, x, s_blocks, solved.taus)
+        if shape is None:
+            self.counters.unverified += 1
+            return self._carry(prior, "the solver's multipliers admit no verified ellipsoid")
+        if inflated:
+            self.counters.inflated += 1
+        status = EllipsoidStepStatus(True, solved.method, guaranteed, inflated=inflated)
+        return self._set_update(Ellipsoid(prior.center - solved.d, shape), status)
+
+    # ----- helpers ------------------------------------------------------------------------
+    def _count_solve(self, solved) -> None:
+        if solved.status != "optimal":
+            self.counters.non_optimal += 1
+        if solved.method != f"sdp:{self.config.solver}":
+            self.counters.solver_fallbacks += 1
+
+    def _set(self, ellipsoid: Ellipsoid, status: EllipsoidStepStatus) -> EllipsoidStepStatus:
+        if not status.guaranteed:
+            self.counters.not_guaranteed_steps += 1
+        self._state = EllipsoidalState(ellipsoid, self._state.guaranteed and status.guaranteed)
+        return status
+
+    def _set_update(self, ellipsoid: Ellipsoid, status: EllipsoidStepStatus) -> EllipsoidStepStatus:
+        return self._set(ellipsoid, status)
+
+    def _fault(self, prior: Ellipsoid, method: str, why: str) -> EllipsoidStepStatus:
+        self.counters.faults += 1
+        message = f"measurement fault: {why}; datum dropped, prediction carried"
+        self.counters.events.append(message)
+        return EllipsoidStepStatus(False, method, self._state.guaranteed, fault=message)
+
+    def _carry(self, prior: Ellipsoid, why: str) -> EllipsoidStepStatus:
+        self.counters.events.append(f"update not verified ({why}); prediction carried")
+        return EllipsoidStepStatus(True, "carried", self._state.guaranteed, verified=False)
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in v) + "]"
+
+
+def _three_term_outer(ae: np.ndarray, b: np.ndarray, remainder: Remainder, e: np.ndarray) -> np.ndarray:
+    """Outer bound of A E z + B w + L p, ||p|| <= ||W E z|| <= ||W E||: three independent terms."""
+    reach = float(np.linalg.norm(remainder.W @ e, 2))
+    lp = remainder.L * reach
+    return minkowski_outer([ae @ ae.T, b @ b.T, lp @ lp.T])
+
+
+def _provably_empty(innovation, ce, dmat, remainder, e) -> bool:
+    """The datum is inconsistent with the prediction whatever z, v, p: ||e|| > ||CE|| + ||D|| + ||L|| ||WE||
+    (row by row when D is diagonal, which is tighter)."""
+    extra = 0.0
+    if remainder is not None:
+        extra = float(np.linalg.norm(remainder.L, 2)) * float(np.linalg.norm(remainder.W @ e, 2))
+    if dmat.shape[0] == dmat.shape[1] and np.allclose(dmat, np.diag(np.diag(dmat)), atol=0.0):
+        reach = np.linalg.norm(ce, axis=1) + np.abs(np.diag(dmat)) + extra
+        return bool(np.any(np.abs(innovation) > reach * (1 + 1e-12)))
+    reach = float(np.linalg.norm(ce, 2)) + float(np.linalg.norm(dmat, 2)) + extra
+    return float(np.linalg.norm(innovation)) > reach * (1 + 1e-12)
+
+
+def _update_omegas(n: int, nv: int, m: int, g: np.ndarray) -> list[np.ndarray]:
+    """Omega_m of eq. (14) split as O0 + tau_z Oz + tau_v Ov + tau_c Oc over xi = [1, z, v, p]."""
+    size = 1 + n + nv + m
+    o0, oz, ov, oc = (np.zeros((size, size)) for _ in range(4))
+    o0[0, 0] = 1.0
+    oz[0, 0] = -1.0
+    oz[1 : 1 + n, 1 : 1 + n] = np.eye(n)
+    ov[0, 0] = -1.0
+    ov[1 + n : 1 + n + nv, 1 + n : 1 + n + nv] = np.eye(nv)
+    oc[1 : 1 + n, 1 : 1 + n] = -g
+    oc[1 + n + nv :, 1 + n + nv :] = np.eye(m)
+    return [o0, oz, ov, oc]
+
+
+def _schur_verified(p: np.ndarray, x: np.ndarray, s: np.ndarray) -> tuple[np.ndarray | None, bool]:
+    """A P' >= P with [[P', X], [X^T, S]] >= 0 verified by its Schur complement, or None.
+
+    S must be positive definite (by Cholesky, with margin); then P' = P + (deficit + margin) I
+    where deficit = max(0, -lambda_min(P - X S^-1 X^T)). ``inflated`` is True when the
+    deficit exceeded the tolerance (the solver's P was materially short).
+    """
+    s = 0.5 * (s + s.T)
+    scale = max(float(np.max(np.abs(s))), 1e-300)
+    if not np.all(np.isfinite(s)) or float(np.linalg.eigvalsh(s)[0]) <= VERIFY_MARGIN * scale:
+        return None, False
+    try:
+        chol = np.linalg.cholesky(s)
+    except np.linalg.LinAlgError:
+        return None, False
+    y = scipy.linalg.solve_triangular(chol, x.T, lower=True)
+    needed = y.T @ y
+    p = 0.5 * (p + p.T)
+    residual = p - needed
+    trace = max(float(np.trace(p)), float(np.trace(needed)), 1e-300)
+    deficit = max(0.0, -float(np.linalg.eigvalsh(residual)[0]))
+    inflated = deficit > VERIFY_TOLERANCE * trace
+    grown = p + (deficit + VERIFY_MARGIN * trace) * np.eye(p.shape[0])
+    return grown, inflated
+
+
+_GROWTHS = (0.0, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+_SHRINKS = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
+
+
+def _update_verified(p, x, s_blocks, taus) -> tuple[np.ndarray | None, bool]:
+    """A P' = (1 + alpha) P (plus a margin) for which eq. (13) holds with multipliers (1 - delta) tau.
+
+    At the optimum S(tau) is singular along the centre's direction of eta (where also X eta = 0),
+    so S cannot be inverted. Scaling every tau by (1 - delta) gives S' = (1 - delta) S + delta
+    psi_0 psi_0^T, positive along that direction (its xi_0 = 1); growing P covers the
+    directions where X eta != 0. The LMI holds iff Q = S' - X^T P'^{-1} X >= 0 (Schur on P' > 0),
+    checked with margin for a short ladder of (alpha, delta).
+    """
+    p = 0.5 * (p + p.T)
+    trace = float(np.trace(p))
+    if not (np.all(np.isfinite(p)) and trace > 0):
+        return None, False
+    p = p + VERIFY_MARGIN * trace * np.eye(p.shape[0])
+    try:
+        chol = np.linalg.cholesky(p)
+    except np.linalg.LinAlgError:
+        return None, False
+    y = scipy.linalg.solve_triangular(chol, x, lower=True)
+    xpx = y.T @ y
+    s_tau = s_blocks[0] + sum(t * b for t, b in zip(taus, s_blocks[1:], strict=True))
+    s_tau = 0.5 * (s_tau + s_tau.T)
+    psi0 = s_blocks[0]
+    scale = max(float(np.max(np.abs(s_tau))), 1.0)
+    for alpha in _GROWTHS:
+        for delta in _SHRINKS:
+            q = (1.0 - delta) * s_tau + delta * psi0 - xpx / (1.0 + alpha)
+            if float(np.linalg.eigvalsh(0.5 * (q + q.T))[0]) >= VERIFY_MARGIN * scale:
+                return p * (1.0 + alpha), alpha > VERIFY_TOLERANCE
+    return None, False
+
+
+# ----- the SDPs, compiled once per size ---------------------------------------------------
+@dataclass
+class _Solved:
+    status: str | None  # "optimal", "optimal_inaccurate", "infeasible", None (no solver answered)
+    method: str
+    P: np.ndarray | None = None
+    d: np.ndarray | None = None
+    taus: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _solve_with(problem, solvers: tuple[str, ...]) -> tuple[str | None, str]:
+    import cvxpy as cp
+
+    last = "sdp:none"
+    for name in solvers:
+        last = f"sdp:{name}"
+        try:
+            if name == "SCS":
+                problem.solve(solver=cp.SCS, eps=1e-8, max_iters=20000)
+            else:
+                problem.solve(solver=name)
+        except cp.error.SolverError:
+            continue
+        status = problem.status
+        if status == cp.OPTIMAL:
+            return "optimal", last
+        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            return "infeasible", last
+        if status == cp.OPTIMAL_INACCURATE:
+            return "optimal_inaccurate", last
+    return None, last
+
+
+class _PredictionSDP:
+    """Theorem 1 with the centre at f(x_hat, u): for Phi's first column zero the optimum
+    is there (the LMI is invariant under z, w, p -> -z, -w, -p), leaving
+        min tr P  s.t. [[P, AE, B, L], [., tz I - ta G, 0, 0], [., 0, tw I, 0], [., 0, 0, ta I]] >= 0,
+        tz + tw <= 1, tau >= 0,   G = E^T W^T W E."""
+
+    def __init__(self, n: int, nw: int, m: int, solvers: tuple[str, ...]) -> None:
+        import cvxpy as cp
+
+        self.solvers = solvers
+        self.ae = cp.Parameter((n, n))
+        self.b = cp.Parameter((n, nw))
+        self.lmat = cp.Parameter((n, m))
+        self.g = cp.Parameter((n, n), symmetric=True)
+        self.p = cp.Variable((n, n), symmetric=True)
+        self.tz, self.tw, self.ta = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable(nonneg=True)
+        zero = cp.Constant
+        mat = cp.bmat([
+            [self.p, self.ae, self.b, self.lmat],
+            [self.ae.T, self.tz * np.eye(n) - self.ta * self.g, zero(np.zeros((n, nw))), zero(np.zeros((n, m)))],
+            [self.b.T, zero(np.zeros((nw, n))), self.tw * np.eye(nw), zero(np.zeros((nw, m)))],
+            [self.lmat.T, zero(np.zeros((m, n))), zero(np.zeros((m, nw))), self.ta * np.eye(m)],
+        ])  # fmt: skip
+        self.problem = cp.Problem(cp.Minimize(cp.trace(self.p)), [0.5 * (mat + mat.T) >> 0, self.tz + self.tw <= 1])
+
+    def solve(self, ae, b, lmat, g) -> _Solved:
+        self.ae.value, self.b.value, self.lmat.value, self.g.value = ae, b, lmat, 0.5 * (g + g.T)
+        status, method = _solve_with(self.problem, self.solvers)
+        if status not in ("optimal", "optimal_inaccurate") or self.p.value is None:
+            return _Solved(None if status != "infeasible" else status, method)
+        taus = (float(self.tz.value), float(self.tw.value), float(self.ta.value))
+        return _Solved(status, method, np.array(self.p.value), None, taus)
+
+
+class _UpdateSDP:
+    """Theorem 2 over eta (xi = Psi eta): with d = x_hat(k+1|k) - x_hat(k+1),
+        min tr P  s.t. [[P, d Psi_0 + E Psi_z], [., S0 + tz Sz + tv Sv + tc Sc]] >= 0, tau >= 0,
+    where S_i = Psi^T Omega_i Psi (eq. 13-14)."""
+
+    def __init__(self, n: int, k: int, solvers: tuple[str, ...]) -> None:
+        import cvxpy as cp
+
+        self.solvers = solvers
+        self.psi0 = cp.Parameter((1, k))
+        self.x_lin = cp.Parameter((n, k))
+        self.s = [cp.Parameter((k, k), symmetric=True) for _ in range(4)]
+        self.p = cp.Variable((n, n), symmetric=True)
+        self.d = cp.Variable(n)
+        self.t = [cp.Variable(nonneg=True) for _ in range(3)]
+        x = cp.reshape(self.d, (n, 1), order="F") @ self.psi0 + self.x_lin
+        s = self.s[0] + self.t[0] * self.s[1] + self.t[1] * self.s[2] + self.t[2] * self.s[3]
+        mat = cp.bmat([[self.p, x], [x.T, s]])
+        self.problem = cp.Problem(cp.Minimize(cp.trace(self.p)), [0.5 * (mat + mat.T) >> 0])
+
+    def solve(self, psi0, x_lin, s_blocks) -> _Solved:
+        self.psi0.value, self.x_lin.value = psi0, x_lin
+        for par, val in zip(self.s, s_blocks, strict=True):
+            par.value = 0.5 * (val + val.T)
+        status, method = _solve_with(self.problem, self.solvers)
+        if status not in ("optimal", "optimal_inaccurate") or self.p.value is None:
+            return _Solved(None if status != "infeasible" else status, method)
+        taus = tuple(float(t.value) for t in self.t)
+        return _Solved(status, method, np.array(self.p.value), np.array(self.d.value), taus)
+
+
+@cache
+def _prediction_sdp(n: int, nw: int, m: int, solver: str, fallback: str) -> _PredictionSDP:
+    return _PredictionSDP(n, nw, m, (solver, fallback) if fallback else (solver,))
+
+
+@cache
+def _update_sdp(n: int, k: int, solver: str, fallback: str) -> _UpdateSDP:
+    return _UpdateSDP(n, k, (solver, fallback) if fallback else (solver,))
