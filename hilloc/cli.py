@@ -158,6 +158,50 @@ def _valet(args: argparse.Namespace) -> int:
     return 0 if all(s.set_method.body_contained and s.set_method.heading_contained for s in steps) else 1
 
 
+def _ellipsoid(args: argparse.Namespace) -> int:
+    import json
+
+    from hilloc.simulation.calafiore import monte_carlo, write_rrd
+
+    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf")
+    labels = {
+        "robust": "robust, L_c bounded (guaranteed)",
+        "robust_appendix_c": "robust, L_c by Appendix C norm",
+        "robust_paper_lc0": "robust, L_c = 0 (paper; not guaranteed)",
+        "ekf": "EKF, 99 % ellipsoid (r = 3.5)",
+    }
+    summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods)
+    print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..)")
+    print(f"{'method':42s} {'RMS error (m)':>18s} {'contained':>16s} {'mean tr P':>18s} {'mean area (m2)':>18s} "
+          f"{'ms/step':>14s}")  # fmt: skip
+    for m in methods:
+        mu, sd = summary.mean[m], summary.std[m]
+        cells = [
+            f"{mu.rms_m:.4f} +- {sd.rms_m:.4f}",
+            f"{100 * mu.contained:.1f} +- {100 * sd.contained:.1f} %",
+            f"{mu.mean_trace:.4f} +- {sd.mean_trace:.4f}",
+            f"{mu.mean_area_m2:.4f} +- {sd.mean_area_m2:.4f}",
+            f"{mu.step_ms:.3f} +- {sd.step_ms:.3f}",
+        ]
+        print(f"{labels[m]:42s} {cells[0]:>18s} {cells[1]:>16s} {cells[2]:>18s} {cells[3]:>18s} {cells[4]:>14s}")
+    for m in methods[:-1]:
+        if summary.faults[m]:
+            print(f"{labels[m]}: {summary.faults[m]} measurement faults (datum dropped, prediction carried)")
+    if args.json:
+        out = {"sim": args.sim, "runs": args.runs}
+        for key in ("robust", "ekf"):
+            mu = summary.mean[key]
+            out[key] = {"rms_m": mu.rms_m, "contained": mu.contained, "step_ms": mu.step_ms}
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=2)
+            f.write("\n")
+    if args.rrd:
+        write_rrd(trace, args.rrd, args.sim)
+        print(f"recorded the first run to {args.rrd} (open with `rerun {args.rrd}`)")
+    # In simulation 2 every noise is inside its bound: the guaranteed filter must always contain the truth.
+    return 1 if args.sim == 2 and summary.mean["robust"].contained < 1.0 else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hilloc",
@@ -257,6 +301,20 @@ def build_parser() -> argparse.ArgumentParser:
     valet.add_argument("--particles", type=_positive_int, default=100, help="FastSLAM particles (default: 100)")
     valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
     valet.set_defaults(handler=_valet)
+
+    ell = commands.add_parser(
+        "ellipsoid",
+        help="Calafiore 2005 Sec. IV: the ellipsoidal set-valued filter vs the EKF, Monte Carlo",
+        description="The unicycle with five sonars of Calafiore 2005, Sec. IV: simulation 1 (Gaussian noise) or 2 "
+        "(uniform noise polarized in sign). Prints per method the RMS position error, the fraction of steps whose "
+        "set contains the true state, mean tr P and position area, and the time per step (mean +- std over runs).",
+    )
+    ell.add_argument("--sim", type=int, choices=(1, 2), required=True)
+    ell.add_argument("--seed", type=int, default=0, help="first seed (default: 0)")
+    ell.add_argument("--runs", type=_positive_int, default=10, help="Monte Carlo runs (default: 10)")
+    ell.add_argument("--json", default=None, help="write the summary as JSON to this file")
+    ell.add_argument("--rrd", default=None, help="record the first run for Rerun")
+    ell.set_defaults(handler=_ellipsoid)
     return parser
 
 

@@ -155,10 +155,10 @@ class FilterCounters:
 class EllipsoidalFilter:
     """Calafiore's robust set-valued nonlinear filter, as a plain estimator object::
 
-        filt = EllipsoidalFilter(process, Ellipsoid(x0, P0))
-        filt.predict(dt_s, control)
-        status = filt.update(y, measurement_model)
-        filt.state.ellipsoid  # contains the truth while the bounds hold
+    filt = EllipsoidalFilter(process, Ellipsoid(x0, P0))
+    filt.predict(dt_s, control)
+    status = filt.update(y, measurement_model)
+    filt.state.ellipsoid  # contains the truth while the bounds hold
     """
 
     def __init__(self, process: ProcessModel, initial: Ellipsoid, config: EllipsoidalConfig | None = None) -> None:
@@ -205,8 +205,10 @@ class EllipsoidalFilter:
         self.counters.solves += 1
         shape, status = self._verified_prediction(solved, ae, b, lmat, we.T @ we, guaranteed)
         if shape is None:
-            shape = _three_term_outer(ae, b, remainder, e) if remainder is not None else minkowski_outer(
-                [ae @ ae.T, b @ b.T]
+            shape = (
+                _three_term_outer(ae, b, remainder, e)
+                if remainder is not None
+                else minkowski_outer([ae @ ae.T, b @ b.T])
             )
         return self._set(Ellipsoid(f_hat, shape), status)
 
@@ -386,18 +388,20 @@ def _schur_verified(p: np.ndarray, x: np.ndarray, s: np.ndarray) -> tuple[np.nda
     return grown, inflated
 
 
-_GROWTHS = (0.0, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
-_SHRINKS = (1e-9, 1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
+_SHRINKS = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3)
+_MAX_GROWTH = 1e-2
 
 
 def _update_verified(p, x, s_blocks, taus) -> tuple[np.ndarray | None, bool]:
-    """A P' = (1 + alpha) P (plus a margin) for which eq. (13) holds with multipliers (1 - delta) tau.
+    """A P' = (1 + alpha) P (plus a margin) for which eq. (13) holds with perturbed multipliers.
 
-    At the optimum S(tau) is singular along the centre's direction of eta (where also X eta = 0),
-    so S cannot be inverted. Scaling every tau by (1 - delta) gives S' = (1 - delta) S + delta
-    psi_0 psi_0^T, positive along that direction (its xi_0 = 1); growing P covers the
-    directions where X eta != 0. The LMI holds iff Q = S' - X^T P'^{-1} X >= 0 (Schur on P' > 0),
-    checked with margin for a short ladder of (alpha, delta).
+    At the optimum S(tau) is singular: along the centre's direction of eta (where also
+    X eta = 0), and along (v, p) when a multiplier is 0 (a datum that cuts nothing). So the
+    multipliers are moved inside: tau_z (1 - delta), tau_v (1 - delta) + delta / 4,
+    tau_c (1 - delta) + delta / 4, which gives S' = (1 - delta) S + delta psi_0 psi_0^T
+    + delta / 4 (S_v + S_c), positive along those directions. The LMI then holds iff
+    (1 + alpha) S' >= X^T P^{-1} X (Schur on P' > 0): the least alpha is the largest
+    generalized eigenvalue minus 1. The delta with the least alpha (<= 1 %) is taken.
     """
     p = 0.5 * (p + p.T)
     trace = float(np.trace(p))
@@ -410,16 +414,24 @@ def _update_verified(p, x, s_blocks, taus) -> tuple[np.ndarray | None, bool]:
         return None, False
     y = scipy.linalg.solve_triangular(chol, x, lower=True)
     xpx = y.T @ y
-    s_tau = s_blocks[0] + sum(t * b for t, b in zip(taus, s_blocks[1:], strict=True))
-    s_tau = 0.5 * (s_tau + s_tau.T)
-    psi0 = s_blocks[0]
-    scale = max(float(np.max(np.abs(s_tau))), 1.0)
-    for alpha in _GROWTHS:
-        for delta in _SHRINKS:
-            q = (1.0 - delta) * s_tau + delta * psi0 - xpx / (1.0 + alpha)
-            if float(np.linalg.eigvalsh(0.5 * (q + q.T))[0]) >= VERIFY_MARGIN * scale:
-                return p * (1.0 + alpha), alpha > VERIFY_TOLERANCE
-    return None, False
+    s0, sz, sv, sc = s_blocks
+    tz, tv, tc = taus
+    best = None
+    for delta in _SHRINKS:
+        s_new = s0 + (1 - delta) * tz * sz + ((1 - delta) * tv + delta / 4) * sv + ((1 - delta) * tc + delta / 4) * sc
+        s_new = 0.5 * (s_new + s_new.T)
+        scale = max(float(np.max(np.abs(s_new))), 1.0)
+        s_check = s_new - VERIFY_MARGIN * scale * np.eye(s_new.shape[0])
+        try:
+            top = float(scipy.linalg.eigh(xpx, s_check, eigvals_only=True)[-1])
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        alpha = max(0.0, top * (1 + VERIFY_MARGIN) - 1.0)
+        if best is None or alpha < best:
+            best = alpha
+    if best is None or best > _MAX_GROWTH:
+        return None, False
+    return p * (1.0 + best), best > VERIFY_TOLERANCE
 
 
 # ----- the SDPs, compiled once per size ---------------------------------------------------
