@@ -256,7 +256,7 @@ class EllipsoidalFilter:
             remainder, guaranteed = None, False
         e = prior.factor
         if _provably_empty(innovation, c @ e, dmat, remainder, e):
-            return self._fault(prior, "closed-form", f"innovation {_fmt(innovation)} outside every bound")
+            return self._fault("closed-form", f"innovation {_fmt(innovation)} outside every bound", guaranteed)
         scalar = y.size == 1 and dmat.size == 1
         if scalar and self.config.method != "sdp" and (remainder is None or self.config.method == "closed-form"):
             half = abs(float(dmat[0, 0]))
@@ -264,7 +264,7 @@ class EllipsoidalFilter:
                 half += float(np.linalg.norm(remainder.L, 2)) * float(np.linalg.norm(remainder.W @ e, 2))
             result = intersect_slab(prior, c[0], float(innovation[0]), half)
             if result.ellipsoid is None:
-                return self._fault(prior, "closed-form", f"innovation {_fmt(innovation)} outside the slab")
+                return self._fault("closed-form", f"innovation {_fmt(innovation)} outside the slab", guaranteed)
             return self._set_update(result.ellipsoid, EllipsoidStepStatus(True, "closed-form", guaranteed))
         # No remainder: no p in xi (a free p would make S singular at the optimum).
         lmat = remainder.L if remainder is not None else np.zeros((y.size, 0))
@@ -280,13 +280,13 @@ class EllipsoidalFilter:
         solved = sdp.solve(psi[0:1], x_lin, s_blocks)
         self.counters.solves += 1
         if solved.status == "infeasible":
-            return self._fault(prior, solved.method, "the update SDP is infeasible")
+            return self._fault(solved.method, "the update SDP is infeasible", guaranteed)
         if solved.status is None:
             self.counters.unverified += 1
             return self._carry(prior, "no solver answered")
         self._count_solve(solved)
         if float(np.trace(solved.P)) < FAULT_TRACE_FRACTION * prior.trace:
-            return self._fault(prior, solved.method, "tr P numerically zero")
+            return self._fault(solved.method, "tr P numerically zero", guaranteed)
         x = np.outer(solved.d, psi[0]) + x_lin
         shape, inflated = _update_verified(solved.P, x, s_blocks, solved.taus)
         if shape is None:
@@ -313,11 +313,13 @@ class EllipsoidalFilter:
     def _set_update(self, ellipsoid: Ellipsoid, status: EllipsoidStepStatus) -> EllipsoidStepStatus:
         return self._set(ellipsoid, status)
 
-    def _fault(self, prior: Ellipsoid, method: str, why: str) -> EllipsoidStepStatus:
+    def _fault(self, method: str, why: str, guaranteed: bool) -> EllipsoidStepStatus:
+        """The datum is dropped and the prediction (still a valid set) carried. ``guaranteed``
+        False: the fault itself may be an artefact of a neglected remainder (paper mode)."""
         self.counters.faults += 1
         message = f"measurement fault: {why}; datum dropped, prediction carried"
         self.counters.events.append(message)
-        return EllipsoidStepStatus(False, method, self._state.guaranteed, fault=message)
+        return EllipsoidStepStatus(False, method, guaranteed, fault=message)
 
     def _carry(self, prior: Ellipsoid, why: str) -> EllipsoidStepStatus:
         self.counters.events.append(f"update not verified ({why}); prediction carried")
