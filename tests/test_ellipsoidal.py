@@ -17,7 +17,7 @@ import pytest
 import hilloc.estimators.ellipsoidal as el
 from hilloc.cli import main
 from hilloc.estimators.ekf import ExtendedKalmanFilter, confidence_radius
-from hilloc.estimators.ellipsoidal import EllipsoidalConfig, EllipsoidalFilter, EllipsoidalState
+from hilloc.estimators.ellipsoidal import SOLVERS, EllipsoidalConfig, EllipsoidalFilter, EllipsoidalState
 from hilloc.estimators.ellipsoids import Ellipsoid, exact_quadratic_form, intersect_slab, minkowski_outer
 from hilloc.simulation import calafiore as cal
 
@@ -87,34 +87,43 @@ def test_minkowski_closed_form_contains_every_sum():
 
 
 # ----- closed forms against the SDPs ------------------------------------------------------
-@pytest.mark.parametrize("seed", range(4))
-def test_prediction_closed_form_is_the_sdp_optimum(seed):
+SOLVER_TOLERANCE = {"CLARABEL": 1e-6, "CVXPY-CLARABEL": 1e-6, "CVXPY-SCS": 1e-4}
+
+
+def sdp_config(solver):
+    return EllipsoidalConfig(method="sdp", solver=solver, fallback_solver="")
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("seed", range(3))
+def test_prediction_closed_form_is_the_sdp_optimum(seed, solver):
     rng = np.random.default_rng(seed)
     prior = random_ellipsoid(rng)
     model = Linear(rng.normal(size=(3, 3)), 0.3 * rng.normal(size=(3, 3)))
     fast = EllipsoidalFilter(model, prior)
-    sdp = EllipsoidalFilter(model, prior, EllipsoidalConfig(method="sdp"))
+    sdp = EllipsoidalFilter(model, prior, sdp_config(solver))
     assert fast.predict(1.0).method == "closed-form"
     status = sdp.predict(1.0)
-    assert status.method.startswith("sdp:") and status.verified
-    assert sdp.state.ellipsoid.trace == pytest.approx(fast.state.ellipsoid.trace, rel=1e-6)
+    assert status.method == f"sdp:{solver}" and status.verified
+    assert sdp.state.ellipsoid.trace == pytest.approx(fast.state.ellipsoid.trace, rel=SOLVER_TOLERANCE[solver])
     np.testing.assert_allclose(sdp.state.ellipsoid.center, fast.state.ellipsoid.center, atol=1e-12)
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_slab_closed_form_is_the_update_sdp_optimum(seed):
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("seed", range(3))
+def test_slab_closed_form_is_the_update_sdp_optimum(seed, solver):
     rng = np.random.default_rng(10 + seed)
     prior = random_ellipsoid(rng)
     row, d = rng.normal(size=3), 0.4
     y = row @ prior.center + rng.uniform(-1, 1) * (prior.half_width(row) + d)
     fast = EllipsoidalFilter(Linear(np.eye(3), np.zeros((3, 1))), prior)
-    sdp = EllipsoidalFilter(Linear(np.eye(3), np.zeros((3, 1))), prior, EllipsoidalConfig(method="sdp"))
+    sdp = EllipsoidalFilter(Linear(np.eye(3), np.zeros((3, 1))), prior, sdp_config(solver))
     assert fast.update(np.array([y]), Scalar(row, d)).method == "closed-form"
     status = sdp.update(np.array([y]), Scalar(row, d))
-    assert status.ok and status.verified and status.method.startswith("sdp:")
+    assert status.ok and status.verified and status.method == f"sdp:{solver}"
     a, b = fast.state.ellipsoid, sdp.state.ellipsoid
-    assert b.trace == pytest.approx(a.trace, rel=1e-5)
-    np.testing.assert_allclose(b.center, a.center, atol=1e-4 * math.sqrt(a.trace))
+    assert b.trace == pytest.approx(a.trace, rel=10 * SOLVER_TOLERANCE[solver])
+    np.testing.assert_allclose(b.center, a.center, atol=100 * SOLVER_TOLERANCE[solver] * math.sqrt(a.trace))
 
 
 # ----- soundness: worst cases -------------------------------------------------------------
@@ -206,10 +215,8 @@ def test_short_solver_answer_is_inflated_and_counted(monkeypatch):
 
 
 def test_non_optimal_status_is_counted_and_checked(monkeypatch):
-    solve_with = el._solve_with
-    monkeypatch.setattr(
-        el, "_solve_with", lambda problem, solvers: ("optimal_inaccurate", solve_with(problem, solvers)[1])
-    )
+    solve_lmi = el.solve_lmi
+    monkeypatch.setattr(el, "solve_lmi", lambda *args: ("optimal_inaccurate", solve_lmi(*args)[1]))
     rng = np.random.default_rng(6)
     prior = random_ellipsoid(rng)
     filt = EllipsoidalFilter(Linear(np.eye(3), 0.2 * np.eye(3)), prior, EllipsoidalConfig(method="sdp"))

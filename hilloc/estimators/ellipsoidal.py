@@ -36,6 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from hilloc.estimators.ellipsoids import Ellipsoid, intersect_slab, minkowski_outer
+from hilloc.estimators.lmi import assemble_symmetric, solve_lmi, symmetric_basis
 
 # P is always grown by (deficit + VERIFY_MARGIN tr P) I, deficit = max(0, -lambda_min(Schur complement)),
 # so the reported ellipsoid holds with margin; a deficit above VERIFY_TOLERANCE tr P (beyond the
@@ -44,6 +45,8 @@ VERIFY_TOLERANCE = 1e-6
 VERIFY_MARGIN = 1e-9
 # tr P below this fraction of the predicted trace is "numerically zero" (the paper's fault rule).
 FAULT_TRACE_FRACTION = 1e-9
+# "CLARABEL": Clarabel on the conic form built here; "CVXPY-CLARABEL", "CVXPY-SCS": through cvxpy.
+SOLVERS = ("CLARABEL", "CVXPY-CLARABEL", "CVXPY-SCS")
 
 
 @dataclass(frozen=True)
@@ -101,16 +104,24 @@ class EllipsoidalConfig:
     """``method``: "auto" (closed form where the remainder is zero, SDP otherwise), "sdp"
     (always the SDP), or "closed-form" (always; a nonzero remainder is then covered by a
     looser but sound bound: a third Minkowski term, or the slab widened by L max||W dx||).
-    ``paper_mode``: L_a = L_c = 0 as in Sec. IV (not guaranteed for nonlinear models)."""
+    ``paper_mode``: L_a = L_c = 0 as in Sec. IV (not guaranteed for nonlinear models).
+    ``solver`` then ``fallback_solver`` (empty: none) from ``SOLVERS``."""
 
     method: str = "auto"
     paper_mode: bool = False
     solver: str = "CLARABEL"
-    fallback_solver: str = "SCS"
+    fallback_solver: str = "CVXPY-SCS"
 
     def __post_init__(self) -> None:
         if self.method not in ("auto", "sdp", "closed-form"):
             raise ValueError(f"EllipsoidalConfig.method must be auto, sdp or closed-form, got {self.method!r}")
+        for name in self.solvers:
+            if name not in SOLVERS:
+                raise ValueError(f"EllipsoidalConfig: unknown solver {name!r}; known: {', '.join(SOLVERS)}")
+
+    @property
+    def solvers(self) -> tuple[str, ...]:
+        return (self.solver, self.fallback_solver) if self.fallback_solver else (self.solver,)
 
 
 @dataclass(frozen=True)
@@ -200,8 +211,8 @@ class EllipsoidalFilter:
         lmat = remainder.L if remainder is not None else np.zeros((prior.dim, 1))
         wmat = remainder.W if remainder is not None else np.zeros((1, prior.dim))
         we = wmat @ e
-        sdp = _prediction_sdp(prior.dim, b.shape[1], lmat.shape[1], self.config.solver, self.config.fallback_solver)
-        solved = sdp.solve(ae, b, lmat, we.T @ we)
+        sdp = _prediction_sdp(prior.dim, b.shape[1], lmat.shape[1])
+        solved = sdp.solve(ae, b, lmat, we.T @ we, self.config.solvers)
         self.counters.solves += 1
         shape, status = self._verified_prediction(solved, ae, b, lmat, we.T @ we, guaranteed)
         if shape is None:
@@ -276,8 +287,8 @@ class EllipsoidalFilter:
         omegas = _update_omegas(n, nv, m, we.T @ we)
         s_blocks = [psi.T @ om @ psi for om in omegas]
         x_lin = e @ psi[1 : 1 + n]
-        sdp = _update_sdp(n, psi.shape[1], self.config.solver, self.config.fallback_solver)
-        solved = sdp.solve(psi[0:1], x_lin, s_blocks)
+        sdp = _update_sdp(n, psi.shape[1])
+        solved = sdp.solve(psi[0:1], x_lin, s_blocks, self.config.solvers)
         self.counters.solves += 1
         if solved.status == "infeasible":
             return self._fault(solved.method, "the update SDP is infeasible", guaranteed)
@@ -446,99 +457,191 @@ class _Solved:
     taus: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
-def _solve_with(problem, solvers: tuple[str, ...]) -> tuple[str | None, str]:
+def _solve_cvxpy(problem, name: str) -> str:
     import cvxpy as cp
 
+    try:
+        if name == "CVXPY-SCS":
+            problem.solve(solver=cp.SCS, eps=1e-8, max_iters=20000)
+        else:
+            problem.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:
+        return "failed"
+    status = problem.status
+    if status == cp.OPTIMAL:
+        return "optimal"
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+        return "infeasible"
+    if status == cp.OPTIMAL_INACCURATE:
+        return "optimal_inaccurate"
+    return "failed"
+
+
+def _first_answer(attempts) -> _Solved:
+    """The first solver that answers (optimal, inaccurate or infeasible); None if none does."""
     last = "sdp:none"
-    for name in solvers:
+    for name, attempt in attempts:
         last = f"sdp:{name}"
-        try:
-            if name == "SCS":
-                problem.solve(solver=cp.SCS, eps=1e-8, max_iters=20000)
-            else:
-                problem.solve(solver=name)
-        except cp.error.SolverError:
-            continue
-        status = problem.status
-        if status == cp.OPTIMAL:
-            return "optimal", last
-        if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-            return "infeasible", last
-        if status == cp.OPTIMAL_INACCURATE:
-            return "optimal_inaccurate", last
-    return None, last
+        solved = attempt()
+        if solved.status is not None:
+            return solved
+    return _Solved(None, last)
 
 
 class _PredictionSDP:
     """Theorem 1 with the centre at f(x_hat, u): for Phi's first column zero the optimum
     is there (the LMI is invariant under z, w, p -> -z, -w, -p), leaving
         min tr P  s.t. [[P, AE, B, L], [., tz I - ta G, 0, 0], [., 0, tw I, 0], [., 0, 0, ta I]] >= 0,
-        tz + tw <= 1, tau >= 0,   G = E^T W^T W E."""
+        tz + tw <= 1, tau >= 0,   G = E^T W^T W E.
+    Solved directly by Clarabel (``hilloc.estimators.lmi``) or through cvxpy (a DPP problem
+    built on first use and compiled once)."""
 
-    def __init__(self, n: int, nw: int, m: int, solvers: tuple[str, ...]) -> None:
-        import cvxpy as cp
+    def __init__(self, n: int, nw: int, m: int) -> None:
+        self.n, self.nw, self.m = n, nw, m
+        self._cvxpy = None
+        basis, self._trace = symmetric_basis(n)
+        size = 2 * n + nw + m
+        q = len(basis)
+        fs = np.zeros((q + 3, size, size))
+        fs[:q, :n, :n] = basis
+        fs[q, n : 2 * n, n : 2 * n] = np.eye(n)
+        fs[q + 1, 2 * n : 2 * n + nw, 2 * n : 2 * n + nw] = np.eye(nw)
+        fs[q + 2, 2 * n + nw :, 2 * n + nw :] = np.eye(m)
+        self._fs = fs
+        g = np.zeros((4, q + 3))
+        g[0, q], g[1, q + 1], g[2, q + 2] = -1.0, -1.0, -1.0
+        g[3, q], g[3, q + 1] = 1.0, 1.0
+        self._g, self._h = g, np.array([0.0, 0.0, 0.0, 1.0])
 
-        self.solvers = solvers
-        self.ae = cp.Parameter((n, n))
-        self.b = cp.Parameter((n, nw))
-        self.lmat = cp.Parameter((n, m))
-        self.g = cp.Parameter((n, n), symmetric=True)
-        self.p = cp.Variable((n, n), symmetric=True)
-        self.tz, self.tw, self.ta = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable(nonneg=True)
-        zero = cp.Constant
-        mat = cp.bmat([
-            [self.p, self.ae, self.b, self.lmat],
-            [self.ae.T, self.tz * np.eye(n) - self.ta * self.g, zero(np.zeros((n, nw))), zero(np.zeros((n, m)))],
-            [self.b.T, zero(np.zeros((nw, n))), self.tw * np.eye(nw), zero(np.zeros((nw, m)))],
-            [self.lmat.T, zero(np.zeros((m, n))), zero(np.zeros((m, nw))), self.ta * np.eye(m)],
-        ])  # fmt: skip
-        self.problem = cp.Problem(cp.Minimize(cp.trace(self.p)), [0.5 * (mat + mat.T) >> 0, self.tz + self.tw <= 1])
+    def solve(self, ae, b, lmat, g, solvers: tuple[str, ...]) -> _Solved:
+        g = 0.5 * (g + g.T)
+        attempts = [(name, lambda name=name: self._solve_one(name, ae, b, lmat, g)) for name in solvers]
+        return _first_answer(attempts)
 
-    def solve(self, ae, b, lmat, g) -> _Solved:
-        self.ae.value, self.b.value, self.lmat.value, self.g.value = ae, b, lmat, 0.5 * (g + g.T)
-        status, method = _solve_with(self.problem, self.solvers)
-        if status not in ("optimal", "optimal_inaccurate") or self.p.value is None:
-            return _Solved(None if status != "infeasible" else status, method)
-        taus = (float(self.tz.value), float(self.tw.value), float(self.ta.value))
-        return _Solved(status, method, np.array(self.p.value), None, taus)
+    def _solve_one(self, name, ae, b, lmat, g) -> _Solved:
+        method = f"sdp:{name}"
+        if name == "CLARABEL":
+            n = self.n
+            f0 = np.zeros(self._fs.shape[1:])
+            f0[:n, n:] = np.hstack([ae, b, lmat])
+            f0[n:, :n] = f0[:n, n:].T
+            fs = self._fs.copy()
+            fs[-1, n : 2 * n, n : 2 * n] = -g
+            c = np.concatenate([self._trace, np.zeros(3)])
+            status, x = solve_lmi(c, f0, fs, self._g, self._h)
+            if x is None:
+                return _Solved("infeasible" if status == "infeasible" else None, method)
+            q = len(self._trace)
+            return _Solved(status, method, assemble_symmetric(n, x[:q]), None, tuple(float(t) for t in x[q:]))
+        prob = self._cvxpy_problem()
+        prob.ae.value, prob.b.value, prob.lmat.value, prob.g.value = ae, b, lmat, g
+        status = _solve_cvxpy(prob.problem, name)
+        if status not in ("optimal", "optimal_inaccurate") or prob.p.value is None:
+            return _Solved("infeasible" if status == "infeasible" else None, method)
+        taus = (float(prob.tz.value), float(prob.tw.value), float(prob.ta.value))
+        return _Solved(status, method, np.array(prob.p.value), None, taus)
+
+    def _cvxpy_problem(self):
+        if self._cvxpy is None:
+            import cvxpy as cp
+
+            n, nw, m = self.n, self.nw, self.m
+            v = _Namespace()
+            v.ae, v.b, v.lmat = cp.Parameter((n, n)), cp.Parameter((n, nw)), cp.Parameter((n, m))
+            v.g = cp.Parameter((n, n), symmetric=True)
+            v.p = cp.Variable((n, n), symmetric=True)
+            v.tz, v.tw, v.ta = cp.Variable(nonneg=True), cp.Variable(nonneg=True), cp.Variable(nonneg=True)
+            zero = cp.Constant
+            mat = cp.bmat([
+                [v.p, v.ae, v.b, v.lmat],
+                [v.ae.T, v.tz * np.eye(n) - v.ta * v.g, zero(np.zeros((n, nw))), zero(np.zeros((n, m)))],
+                [v.b.T, zero(np.zeros((nw, n))), v.tw * np.eye(nw), zero(np.zeros((nw, m)))],
+                [v.lmat.T, zero(np.zeros((m, n))), zero(np.zeros((m, nw))), v.ta * np.eye(m)],
+            ])  # fmt: skip
+            v.problem = cp.Problem(cp.Minimize(cp.trace(v.p)), [0.5 * (mat + mat.T) >> 0, v.tz + v.tw <= 1])
+            self._cvxpy = v
+        return self._cvxpy
 
 
 class _UpdateSDP:
     """Theorem 2 over eta (xi = Psi eta): with d = x_hat(k+1|k) - x_hat(k+1),
         min tr P  s.t. [[P, d Psi_0 + E Psi_z], [., S0 + tz Sz + tv Sv + tc Sc]] >= 0, tau >= 0,
-    where S_i = Psi^T Omega_i Psi (eq. 13-14)."""
+    where S_i = Psi^T Omega_i Psi (eq. 13-14). Solved as ``_PredictionSDP``."""
 
-    def __init__(self, n: int, k: int, solvers: tuple[str, ...]) -> None:
-        import cvxpy as cp
+    def __init__(self, n: int, k: int) -> None:
+        self.n, self.k = n, k
+        self._cvxpy = None
+        basis, self._trace = symmetric_basis(n)
+        q = len(basis)
+        fs = np.zeros((q + n + 3, n + k, n + k))
+        fs[:q, :n, :n] = basis
+        self._fs = fs
+        g = np.zeros((3, q + n + 3))
+        g[0, q + n], g[1, q + n + 1], g[2, q + n + 2] = -1.0, -1.0, -1.0
+        self._g, self._h = g, np.zeros(3)
 
-        self.solvers = solvers
-        self.psi0 = cp.Parameter((1, k))
-        self.x_lin = cp.Parameter((n, k))
-        self.s = [cp.Parameter((k, k), symmetric=True) for _ in range(4)]
-        self.p = cp.Variable((n, n), symmetric=True)
-        self.d = cp.Variable(n)
-        self.t = [cp.Variable(nonneg=True) for _ in range(3)]
-        x = cp.reshape(self.d, (n, 1), order="F") @ self.psi0 + self.x_lin
-        s = self.s[0] + self.t[0] * self.s[1] + self.t[1] * self.s[2] + self.t[2] * self.s[3]
-        mat = cp.bmat([[self.p, x], [x.T, s]])
-        self.problem = cp.Problem(cp.Minimize(cp.trace(self.p)), [0.5 * (mat + mat.T) >> 0])
+    def solve(self, psi0, x_lin, s_blocks, solvers: tuple[str, ...]) -> _Solved:
+        s_blocks = [0.5 * (b + b.T) for b in s_blocks]
+        attempts = [(name, lambda name=name: self._solve_one(name, psi0, x_lin, s_blocks)) for name in solvers]
+        return _first_answer(attempts)
 
-    def solve(self, psi0, x_lin, s_blocks) -> _Solved:
-        self.psi0.value, self.x_lin.value = psi0, x_lin
-        for par, val in zip(self.s, s_blocks, strict=True):
-            par.value = 0.5 * (val + val.T)
-        status, method = _solve_with(self.problem, self.solvers)
-        if status not in ("optimal", "optimal_inaccurate") or self.p.value is None:
-            return _Solved(None if status != "infeasible" else status, method)
-        taus = tuple(float(t.value) for t in self.t)
-        return _Solved(status, method, np.array(self.p.value), np.array(self.d.value), taus)
+    def _solve_one(self, name, psi0, x_lin, s_blocks) -> _Solved:
+        method = f"sdp:{name}"
+        n = self.n
+        if name == "CLARABEL":
+            q = len(self._trace)
+            f0 = np.zeros(self._fs.shape[1:])
+            f0[:n, n:], f0[n:, :n], f0[n:, n:] = x_lin, x_lin.T, s_blocks[0]
+            fs = self._fs.copy()
+            for i in range(n):
+                fs[q + i, i, n:] = psi0[0]
+                fs[q + i, n:, i] = psi0[0]
+            for j in range(3):
+                fs[q + n + j, n:, n:] = s_blocks[j + 1]
+            c = np.concatenate([self._trace, np.zeros(n + 3)])
+            status, x = solve_lmi(c, f0, fs, self._g, self._h)
+            if x is None:
+                return _Solved("infeasible" if status == "infeasible" else None, method)
+            taus = tuple(float(t) for t in x[q + n :])
+            return _Solved(status, method, assemble_symmetric(n, x[:q]), np.array(x[q : q + n]), taus)
+        prob = self._cvxpy_problem()
+        prob.psi0.value, prob.x_lin.value = psi0, x_lin
+        for par, val in zip(prob.s, s_blocks, strict=True):
+            par.value = val
+        status = _solve_cvxpy(prob.problem, name)
+        if status not in ("optimal", "optimal_inaccurate") or prob.p.value is None:
+            return _Solved("infeasible" if status == "infeasible" else None, method)
+        taus = tuple(float(t.value) for t in prob.t)
+        return _Solved(status, method, np.array(prob.p.value), np.array(prob.d.value), taus)
+
+    def _cvxpy_problem(self):
+        if self._cvxpy is None:
+            import cvxpy as cp
+
+            n, k = self.n, self.k
+            v = _Namespace()
+            v.psi0, v.x_lin = cp.Parameter((1, k)), cp.Parameter((n, k))
+            v.s = [cp.Parameter((k, k), symmetric=True) for _ in range(4)]
+            v.p = cp.Variable((n, n), symmetric=True)
+            v.d = cp.Variable(n)
+            v.t = [cp.Variable(nonneg=True) for _ in range(3)]
+            x = cp.reshape(v.d, (n, 1), order="F") @ v.psi0 + v.x_lin
+            s = v.s[0] + v.t[0] * v.s[1] + v.t[1] * v.s[2] + v.t[2] * v.s[3]
+            mat = cp.bmat([[v.p, x], [x.T, s]])
+            v.problem = cp.Problem(cp.Minimize(cp.trace(v.p)), [0.5 * (mat + mat.T) >> 0])
+            self._cvxpy = v
+        return self._cvxpy
+
+
+class _Namespace:
+    """The cvxpy parameters, variables and problem of one SDP."""
 
 
 @cache
-def _prediction_sdp(n: int, nw: int, m: int, solver: str, fallback: str) -> _PredictionSDP:
-    return _PredictionSDP(n, nw, m, (solver, fallback) if fallback else (solver,))
+def _prediction_sdp(n: int, nw: int, m: int) -> _PredictionSDP:
+    return _PredictionSDP(n, nw, m)
 
 
 @cache
-def _update_sdp(n: int, k: int, solver: str, fallback: str) -> _UpdateSDP:
-    return _UpdateSDP(n, k, (solver, fallback) if fallback else (solver,))
+def _update_sdp(n: int, k: int) -> _UpdateSDP:
+    return _UpdateSDP(n, k)
