@@ -192,9 +192,45 @@ def intersect_slab(ellipsoid: Ellipsoid, row: np.ndarray, innovation: float, hal
     return SlabResult(Ellipsoid(center, shape * (1.0 + CLOSED_FORM_INFLATION)), lam)
 
 
-def _argmin_unit(fn, grid: int = 24, iterations: int = 40) -> float:
-    """Minimiser of fn on [0, 1): best point of a grid, refined by golden section around it."""
-    hi_limit = 1.0 - 1e-9
+def intersect_ellipsoids(a: Ellipsoid, b: Ellipsoid) -> Ellipsoid | None:
+    """Min-trace member of the family {x : (1 - lam) q_a(x) + lam q_b(x) <= 1}, lam in [0, 1],
+    which contains a & b for every lam; None when the intersection is empty (rho(lam) < 0 for
+    some lam) or a single point (rho = 0).
+
+    With X = (1 - lam) A^-1 + lam B^-1 and c = X^-1 ((1 - lam) A^-1 a + lam B^-1 b) the member is
+    E(c, rho X^-1), rho = 1 - (1 - lam) a^T A^-1 a - lam b^T B^-1 b + c^T X c.
+    """
+    ia, ib = np.linalg.inv(a.shape), np.linalg.inv(b.shape)
+    ua, ub = ia @ a.center, ib @ b.center
+    qa, qb = float(a.center @ ua), float(b.center @ ub)
+
+    def member(lam: float) -> tuple[float, np.ndarray, np.ndarray]:
+        x = (1 - lam) * ia + lam * ib
+        xinv = np.linalg.inv(x)
+        c = xinv @ ((1 - lam) * ua + lam * ub)
+        rho = 1.0 - (1 - lam) * qa - lam * qb + float(c @ x @ c)
+        return rho, c, xinv
+
+    def trace_at(lam: float) -> float:
+        rho, _c, xinv = member(lam)
+        return rho * float(np.trace(xinv)) if rho > 0 else math.inf
+
+    # rho(lam) = 1 - min_x [(1 - lam) q_a + lam q_b] is convex in lam: its least value decides emptiness.
+    if member(_argmin_unit(lambda t: member(t)[0], upper=1.0))[0] <= 0.0:
+        return None
+    lam = _argmin_unit(trace_at, upper=1.0)
+    best = min((trace_at(0.0), 0.0), (trace_at(1.0), 1.0), (trace_at(lam), lam))[1]
+    if best == 0.0:
+        return a
+    if best == 1.0:
+        return b
+    rho, c, xinv = member(best)
+    return Ellipsoid(c, rho * xinv * (1.0 + CLOSED_FORM_INFLATION))
+
+
+def _argmin_unit(fn, grid: int = 24, iterations: int = 40, upper: float = 1.0 - 1e-9) -> float:
+    """Minimiser of fn on [0, upper]: best point of a grid, refined by golden section around it."""
+    hi_limit = upper
     xs = [hi_limit * i / grid for i in range(grid + 1)]
     values = [fn(x) for x in xs]
     best = min(range(len(xs)), key=values.__getitem__)

@@ -1,0 +1,313 @@
+"""The ellipsoidal filter and the EKF on the lab's detections, behind the polytope localizer's
+``predict(dt_s)`` / ``update(detections_by_sensor)`` / ``state`` interface.
+
+The state is the marker's position (x, y) on an omnidirectional robot (Li et al. 2023, Sec. 6.5).
+- Motion: x+ = x + v_max dt w, ||w|| <= 1: the disk of reach is exactly an ellipsoid (L_a = 0).
+- Each detection is two scalar data from lidar i at calibrated pose (s_i, phi_i): the range
+  |p - s_i| (+- e_r) and the bearing atan2(p - s_i) - phi_i (+- e_a). The calibrated pose is
+  known to +-u_xy in x and y and +-u_phi in heading; this is folded into the bounds soundly:
+  e_r + sqrt(2) u_xy, and e_a + u_phi + asin(sqrt(2) u_xy / r_min), r_min the least distance
+  from s_i to the ellipsoid. The range and bearing maps are nonlinear; their Hessian norms are
+  1 / r and 1 / r^2, so over the ellipsoid m <= 1 / r_min and 1 / r_min^2 (Appendix C).
+  With s_i inside the ellipsoid no bound exists and the detection is left out (counted).
+- Clutter: as the live loop's model, a lidar's detections hold the bar among them. A detection
+  whose data the ellipsoid provably cannot produce is discarded; if one is left it is used;
+  if several are, the set becomes a disk over the union of their sectors' parts (counted as
+  ambiguous); if none is, the assumption was violated: a fault, the state left as it was.
+  While a lidar is not clear of the set (no Hessian bound, e.g. the first, field-wide set),
+  the set is intersected with a disk covering the detection's annular sector instead.
+The EKF takes the same data with R = (bound / 3.5)^2 and Q = (v_max dt / 3.5)^2 I, and picks
+the detection nearest in Mahalanobis distance (standard gating; no guarantee).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hilloc.estimators.ekf import ExtendedKalmanFilter
+from hilloc.estimators.ellipsoidal import (
+    EllipsoidalConfig,
+    EllipsoidalFilter,
+    EllipsoidalState,
+    Remainder,
+    appendix_c_remainder,
+)
+from hilloc.estimators.ellipsoids import Ellipsoid, intersect_ellipsoids
+from hilloc.estimators.types import Detection
+
+
+@dataclass(frozen=True)
+class LidarPose:
+    """A lidar's calibrated pose, how well it is known, and its noise bounds."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    bearing_bound_rad: float
+    range_bound_m: float
+    position_uncertainty_m: float = 0.0
+    heading_uncertainty_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class OmnidirectionalProcess:
+    """x+ = x + v_max dt w, ||w|| <= 1."""
+
+    max_speed_mps: float
+
+    def linearize(self, x, dt_s, control):
+        return np.array(x, dtype=float), np.eye(2), np.eye(2) * self.max_speed_mps * dt_s
+
+    def remainder(self, ellipsoid, dt_s, control):
+        return None
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2 * math.pi)
+
+
+def _least_distance(ellipsoid: Ellipsoid, point: tuple[float, float]) -> float:
+    """A lower bound on the distance from ``point`` to the ellipsoid (<= 0: inside or touching)."""
+    return math.hypot(ellipsoid.center[0] - point[0], ellipsoid.center[1] - point[1]) - ellipsoid.spectral_radius
+
+
+@dataclass(frozen=True)
+class _Scalar:
+    """One scalar datum of a lidar: range (kind "range") or bearing ("bearing")."""
+
+    lidar: LidarPose
+    kind: str
+    half_width: float
+    hessian_bound: float
+
+    def linearize(self, x):
+        dx, dy = x[0] - self.lidar.x_m, x[1] - self.lidar.y_m
+        r2 = dx * dx + dy * dy
+        if self.kind == "range":
+            r = math.sqrt(r2)
+            return np.array([r]), np.array([[dx / r, dy / r]])
+        return np.array([_wrap(math.atan2(dy, dx) - self.lidar.heading_rad)]), np.array([[-dy / r2, dx / r2]])
+
+    def noise(self):
+        return np.array([[self.half_width]])
+
+    def residual(self, y, y_hat):
+        d = float(np.atleast_1d(y)[0] - np.atleast_1d(y_hat)[0])
+        return np.array([_wrap(d) if self.kind == "bearing" else d])
+
+    def remainder(self, ellipsoid: Ellipsoid) -> Remainder | None:
+        return appendix_c_remainder(np.array([self.hessian_bound]), ellipsoid)
+
+
+def lidar_data(lidar: LidarPose, det: Detection, ellipsoid: Ellipsoid) -> list[tuple[float, _Scalar]] | None:
+    """The detection's range and bearing as scalar data with sound bounds, or None when the
+    lidar is not clear of the ellipsoid (no Hessian bound)."""
+    r_min = _least_distance(ellipsoid, (lidar.x_m, lidar.y_m)) * (1 - 1e-12)
+    if r_min <= 0:
+        return None
+    u = math.sqrt(2.0) * lidar.position_uncertainty_m
+    if u >= r_min:
+        return None
+    e_a = lidar.bearing_bound_rad + lidar.heading_uncertainty_rad + math.asin(u / r_min)
+    data = [(det.bearing_rad, _Scalar(lidar, "bearing", e_a * (1 + 1e-12), 1.0 / (r_min * r_min)))]
+    if det.range_m is not None:
+        data.insert(0, (det.range_m, _Scalar(lidar, "range", (lidar.range_bound_m + u) * (1 + 1e-12), 1.0 / r_min)))
+    return data
+
+
+def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
+    """A disk containing every position the detection allows (its annular sector).
+
+    Centre m at the measured range along the measured bearing; over the sector
+    |p - m|^2 = rho^2 + r^2 - 2 rho r cos(dphi) is largest at rho = r +- e_r and |dphi| = e_a
+    (e_a < pi / 2). The lidar's pose uncertainty widens e_a by u_phi and the radius by sqrt(2) u_xy.
+    Angle-only detections are cut at 10 m.
+    """
+    e_a = min(lidar.bearing_bound_rad + lidar.heading_uncertainty_rad, math.pi / 2)
+    r = det.range_m if det.range_m is not None else 5.0
+    e_r = lidar.range_bound_m if det.range_m is not None else 5.0
+    direction = lidar.heading_rad + det.bearing_rad
+    centre = np.array([lidar.x_m + r * math.cos(direction), lidar.y_m + r * math.sin(direction)])
+    reach = max(
+        math.sqrt(max(rho * rho + r * r - 2 * rho * r * math.cos(e_a), 0.0)) for rho in (max(r - e_r, 0), r + e_r)
+    )
+    radius = (reach + math.sqrt(2.0) * lidar.position_uncertainty_m) * (1 + 1e-9) + 1e-12
+    return Ellipsoid(centre, np.eye(2) * radius * radius)
+
+
+@dataclass(frozen=True)
+class LabStepStatus:
+    """The outcome of one update: ``ok`` False when no detection of some lidar was possible
+    (a bound or the one-bar assumption violated); the state is then left as it was."""
+
+    ok: bool
+    used: int = 0
+    ambiguous: int = 0
+    skipped: int = 0
+    cause: str | None = None
+
+
+class EllipsoidalLabLocalizer:
+    """Calafiore's filter on the lab: ``state.ellipsoid`` contains the marker while the bounds hold."""
+
+    def __init__(
+        self,
+        lidars: Sequence[LidarPose],
+        max_speed_mps: float,
+        initial: Ellipsoid,
+        config: EllipsoidalConfig | None = None,
+    ) -> None:
+        self.lidars = tuple(lidars)
+        self.filter = EllipsoidalFilter(OmnidirectionalProcess(max_speed_mps), initial, config)
+        self.ambiguous = 0
+        self.skipped = 0
+
+    @property
+    def state(self) -> EllipsoidalState:
+        return self.filter.state
+
+    def predict(self, dt_s: float, control=None) -> None:
+        self.filter.predict(dt_s, control)
+
+    def restore(self, state: EllipsoidalState) -> None:
+        self.filter.restore(state)
+
+    def reinitialize(self, initial: Ellipsoid) -> None:
+        self.filter.reinitialize(initial)
+
+    def intersect_with(self, ellipsoid: Ellipsoid, cause: str) -> LabStepStatus:
+        """Intersect with another set known to contain the marker (a late detection's way in)."""
+        joint = intersect_ellipsoids(self.state.ellipsoid, ellipsoid)
+        if joint is None:
+            return LabStepStatus(False, cause=cause)
+        self.filter.restore(EllipsoidalState(joint, self.state.guaranteed))
+        return LabStepStatus(True)
+
+    def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> LabStepStatus:
+        """Each lidar's detections in turn: gate, then the chosen one's range and bearing."""
+        before = self.filter.state
+        used = ambiguous = skipped = 0
+        for i, dets in detections_by_sensor.items():
+            if not 0 <= i < len(self.lidars):
+                raise ValueError(f"detections for lidar {i}, but there are {len(self.lidars)} lidars")
+            if not dets:
+                continue
+            lidar, prior = self.lidars[i], self.filter.state.ellipsoid
+            gated = [(det, lidar_data(lidar, det, prior)) for det in dets]
+            if any(data is None for _det, data in gated):
+                # The lidar is not clear of the set (e.g. the first, field-wide set): no Hessian
+                # bound, so intersect with a disk that covers the detection's annular sector.
+                joints = [j for j in (intersect_ellipsoids(prior, sector_disk(lidar, d)) for d in dets) if j]
+                if not joints:
+                    self.filter.restore(before)
+                    return LabStepStatus(False, used, ambiguous, skipped, f"lidar {i}: no detection fits the set")
+                if len(joints) > 1:
+                    ambiguous += 1
+                self.filter.restore(EllipsoidalState(cover_union(joints), self.filter.state.guaranteed))
+                used += len(joints) == 1
+                skipped += 1
+                continue
+            fits = [det for det, data in gated if not any(_provably_inconsistent(prior, y, m) for y, m in data)]
+            if not fits:
+                self.filter.restore(before)
+                return LabStepStatus(False, used, ambiguous, skipped, f"lidar {i}: no detection fits the set")
+            if len(fits) > 1:
+                # Which one is the bar is unknown: a disk over the union of their sectors' parts.
+                joints = [j for j in (intersect_ellipsoids(prior, sector_disk(lidar, d)) for d in fits) if j]
+                if joints:
+                    self.filter.restore(EllipsoidalState(cover_union(joints), self.filter.state.guaranteed))
+                ambiguous += 1
+                continue
+            for kind in ("range", "bearing"):
+                # Bounds are recomputed on the current set (r_min grows as the set shrinks).
+                data = lidar_data(lidar, fits[0], self.filter.state.ellipsoid)
+                match = [(y, m) for y, m in data or [] if m.kind == kind]
+                if not match:
+                    continue
+                status = self.filter.update(np.array([match[0][0]]), match[0][1])
+                if not status.ok:
+                    self.filter.restore(before)
+                    return LabStepStatus(False, used, ambiguous, skipped, f"lidar {i}: {status.fault}")
+            # The sector's covering disk is a second, independent outer set: intersect with it too.
+            joint = intersect_ellipsoids(self.filter.state.ellipsoid, sector_disk(lidar, fits[0]))
+            if joint is None:
+                self.filter.restore(before)
+                return LabStepStatus(
+                    False, used, ambiguous, skipped, f"lidar {i}: the detection's sector misses the set"
+                )
+            self.filter.restore(EllipsoidalState(joint, self.filter.state.guaranteed))
+            used += 1
+        self.ambiguous += ambiguous
+        self.skipped += skipped
+        return LabStepStatus(True, used, ambiguous, skipped)
+
+
+def _provably_inconsistent(prior: Ellipsoid, y: float, model: _Scalar) -> bool:
+    """No point of ``prior`` can produce y: |y - h(c)| > D + reach of C over the set + remainder."""
+    h, c = model.linearize(prior.center)
+    innovation = float(model.residual(np.array([y]), h)[0])
+    extra = float(model.remainder(prior).L[0, 0]) * prior.spectral_radius
+    return abs(innovation) > (model.half_width + prior.half_width(c[0]) + extra) * (1 + 1e-12)
+
+
+class EkfLabLocalizer:
+    """The EKF on the same data (nearest-neighbour gating among a lidar's detections)."""
+
+    def __init__(self, lidars: Sequence[LidarPose], max_speed_mps: float, mean, covariance) -> None:
+        self.lidars = tuple(lidars)
+        self.filter = ExtendedKalmanFilter(OmnidirectionalProcess(max_speed_mps), mean, covariance)
+
+    @property
+    def state(self) -> Ellipsoid:
+        return self.filter.state
+
+    def predict(self, dt_s: float, control=None) -> None:
+        self.filter.predict(dt_s, control)
+
+    def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> LabStepStatus:
+        used = 0
+        for i, dets in detections_by_sensor.items():
+            if not dets:
+                continue
+            lidar = self.lidars[i]
+            best = min(dets, key=lambda d: self._distance(lidar, d))
+            for y, model in _plain_data(lidar, best):
+                self.filter.update(np.array([y]), model)
+            used += 1
+        return LabStepStatus(True, used)
+
+    def _distance(self, lidar: LidarPose, det: Detection) -> float:
+        total = 0.0
+        for y, model in _plain_data(lidar, det):
+            h, c = model.linearize(self.filter.mean)
+            s = float(c[0] @ self.filter.covariance @ c[0]) + (model.half_width / 3.5) ** 2
+            total += float(model.residual(np.array([y]), h)[0]) ** 2 / s
+        return total
+
+
+def _plain_data(lidar: LidarPose, det: Detection) -> list[tuple[float, _Scalar]]:
+    data = [(det.bearing_rad, _Scalar(lidar, "bearing", lidar.bearing_bound_rad, 0.0))]
+    if det.range_m is not None:
+        data.insert(0, (det.range_m, _Scalar(lidar, "range", lidar.range_bound_m, 0.0)))
+    return data
+
+
+def cover_union(ellipsoids: Sequence[Ellipsoid]) -> Ellipsoid:
+    """An ellipsoid containing all of them (itself if one; else a disk around their reaches)."""
+    if len(ellipsoids) == 1:
+        return ellipsoids[0]
+    centre = np.mean([e.center for e in ellipsoids], axis=0)
+    radius = max(float(np.linalg.norm(e.center - centre)) + e.spectral_radius for e in ellipsoids) * (1 + 1e-9)
+    return Ellipsoid(centre, np.eye(centre.size) * radius * radius)
+
+
+def ball_around(points: Sequence[tuple[float, float]]) -> Ellipsoid:
+    """A disk containing the points (e.g. the test field's corners): the initial set."""
+    pts = np.asarray(points, dtype=float)
+    center = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    radius = float(np.max(np.linalg.norm(pts - center, axis=1))) * (1 + 1e-9)
+    return Ellipsoid(center, np.eye(2) * radius * radius)

@@ -1,0 +1,117 @@
+"""The ellipsoidal filter and the EKF on the lab's detections (Li et al. 2023 Sec. 6.5 set-up).
+
+Containment is decided by ``Ellipsoid.contains`` (exact near the boundary). Noise at its bounds
+("extreme") is the worst case for an outer bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hilloc.estimators.ellipsoidal_lab import (
+    EkfLabLocalizer,
+    EllipsoidalLabLocalizer,
+    LidarPose,
+    ball_around,
+)
+from hilloc.estimators.ellipsoids import Ellipsoid, intersect_ellipsoids
+from hilloc.estimators.types import Detection
+from hilloc.simulation import lab
+from hilloc.simulation.world import detect, omni_walk
+
+
+def lidars(position_uncertainty_m=lab.POSITION_UNCERTAINTY_M, heading_uncertainty_rad=lab.HEADING_UNCERTAINTY_RAD):
+    return [
+        LidarPose(p.x, p.y, p.heading, lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, position_uncertainty_m,
+                  heading_uncertainty_rad)
+        for p in lab.LIDAR_POSES
+    ]  # fmt: skip
+
+
+def field_ball():
+    x0, y0, x1, y1 = lab.FIELD_BOUNDS
+    return ball_around([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+
+
+def run(mode, steps, seed, clutter=False):
+    rng = np.random.default_rng(seed)
+    path = omni_walk((0.15, -0.65), steps, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
+    # The lidars' true poses are off their calibrated ones by up to the stated uncertainty.
+    u, du = lab.POSITION_UNCERTAINTY_M, lab.HEADING_UNCERTAINTY_RAD
+    true_poses = [type(p)(p.x + u, p.y - u, p.heading + du) for p in lab.LIDAR_POSES]
+    ell = EllipsoidalLabLocalizer(lidars(), lab.MAX_SPEED_MPS, field_ball())
+    inside = []
+    for k in range(1, steps + 1):
+        i = k % 3
+        dets = [detect(true_poses[i], path[k], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng, mode)]
+        if clutter:
+            dets.append(Detection(dets[0].bearing_rad + 1.5, 2.5))
+        ell.predict(lab.SCAN_PERIOD_S)
+        status = ell.update({i: dets})
+        assert status.ok, status
+        inside.append(ell.state.ellipsoid.contains(path[k]))
+    return ell, inside
+
+
+@pytest.mark.parametrize("mode", ["uniform", "extreme"])
+def test_ellipsoid_contains_the_marker_at_every_step(mode):
+    ell, inside = run(mode, 150, seed=1)
+    assert all(inside) and ell.state.guaranteed
+    assert ell.state.ellipsoid.volume_2d() < 0.15  # it did localize (the field disk is ~57 m^2)
+
+
+def test_clutter_is_gated_out():
+    ell, inside = run("uniform", 60, seed=2, clutter=True)
+    assert all(inside)
+    assert ell.state.ellipsoid.volume_2d() < 0.15
+
+
+def test_pose_uncertainty_is_needed():
+    """The same run with the lidars' pose uncertainty ignored loses the marker: the test can fail."""
+    rng = np.random.default_rng(3)
+    path = omni_walk((0.15, -0.65), 150, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
+    off = [type(p)(p.x + 0.03, p.y - 0.03, p.heading + math.radians(2.0)) for p in lab.LIDAR_POSES]
+    ell = EllipsoidalLabLocalizer(lidars(0.0, 0.0), lab.MAX_SPEED_MPS, field_ball())
+    lost = 0
+    for k in range(1, 151):
+        i = k % 3
+        ell.predict(lab.SCAN_PERIOD_S)
+        status = ell.update({i: [detect(off[i], path[k], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng, "extreme")]})
+        lost += (not status.ok) or not ell.state.ellipsoid.contains(path[k])
+    assert lost > 0
+
+
+def test_inconsistent_detection_is_a_fault_and_leaves_the_state():
+    ell = EllipsoidalLabLocalizer(lidars(), lab.MAX_SPEED_MPS, Ellipsoid(np.array([0.15, -0.65]), np.eye(2) * 0.01))
+    before = ell.state
+    status = ell.update({0: [Detection(0.0, 9.0)]})
+    assert not status.ok and "no detection fits" in status.cause
+    assert ell.state is before
+
+
+def test_intersection_of_ellipsoids_contains_both_and_detects_emptiness():
+    rng = np.random.default_rng(4)
+    a = Ellipsoid(np.array([0.0, 0.0]), np.array([[1.0, 0.3], [0.3, 0.5]]))
+    b = Ellipsoid(np.array([0.8, 0.2]), np.array([[0.4, -0.1], [-0.1, 0.9]]))
+    joint = intersect_ellipsoids(a, b)
+    assert joint is not None and joint.trace < min(a.trace, b.trace)
+    points = rng.uniform(-2, 2, size=(4000, 2))
+    both = [p for p in points if a.contains(p) and b.contains(p)]
+    assert len(both) > 100 and all(joint.contains(p) for p in both)
+    assert intersect_ellipsoids(a, Ellipsoid(np.array([5.0, 5.0]), np.eye(2))) is None
+
+
+def test_ekf_on_the_lab_tracks_and_says_nothing_guaranteed():
+    rng = np.random.default_rng(5)
+    path = omni_walk((0.15, -0.65), 100, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
+    ekf = EkfLabLocalizer(lidars(), lab.MAX_SPEED_MPS, np.array([0.15, -0.65]), np.eye(2) * 0.01)
+    errors = []
+    for k in range(1, 101):
+        i = k % 3
+        ekf.predict(lab.SCAN_PERIOD_S)
+        ekf.update({i: [detect(lab.LIDAR_POSES[i], path[k], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng)]})
+        errors.append(np.linalg.norm(ekf.state.center - path[k]))
+    assert np.mean(errors[20:]) < 0.05
