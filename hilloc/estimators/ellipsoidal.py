@@ -390,7 +390,7 @@ def _schur_verified(p: np.ndarray, x: np.ndarray, s: np.ndarray) -> tuple[np.nda
         chol = np.linalg.cholesky(s)
     except np.linalg.LinAlgError:
         return None, False
-    y = scipy.linalg.solve_triangular(chol, x.T, lower=True)
+    y = np.linalg.solve(chol, x.T)
     needed = y.T @ y
     p = 0.5 * (p + p.T)
     residual = p - needed
@@ -425,7 +425,7 @@ def _update_verified(p, x, s_blocks, taus) -> tuple[np.ndarray | None, bool]:
         chol = np.linalg.cholesky(p)
     except np.linalg.LinAlgError:
         return None, False
-    y = scipy.linalg.solve_triangular(chol, x, lower=True)
+    y = np.linalg.solve(chol, x)
     xpx = y.T @ y
     s0, sz, sv, sc = s_blocks
     tz, tv, tc = taus

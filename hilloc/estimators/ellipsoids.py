@@ -197,26 +197,27 @@ def intersect_ellipsoids(a: Ellipsoid, b: Ellipsoid) -> Ellipsoid | None:
     which contains a & b for every lam; None when the intersection is empty (rho(lam) < 0 for
     some lam) or a single point (rho = 0).
 
-    With X = (1 - lam) A^-1 + lam B^-1 and c = X^-1 ((1 - lam) A^-1 a + lam B^-1 b) the member is
-    E(c, rho X^-1), rho = 1 - (1 - lam) a^T A^-1 a - lam b^T B^-1 b + c^T X c.
+    In the basis x = a + V y that takes A to I and B to diag(1 / mu) (a generalized eigenproblem),
+    with t = V^-1 (b - a) and w_i = (1 - lam) + lam mu_i, the member is centred at
+    y_i = lam mu_i t_i / w_i with shape V diag(rho / w) V^T, rho = 1 - sum (1 - lam) lam mu_i t_i^2 / w_i.
     """
-    ia, ib = np.linalg.inv(a.shape), np.linalg.inv(b.shape)
-    ua, ub = ia @ a.center, ib @ b.center
-    qa, qb = float(a.center @ ua), float(b.center @ ub)
+    import scipy.linalg
 
-    def member(lam: float) -> tuple[float, np.ndarray, np.ndarray]:
-        x = (1 - lam) * ia + lam * ib
-        xinv = np.linalg.inv(x)
-        c = xinv @ ((1 - lam) * ua + lam * ub)
-        rho = 1.0 - (1 - lam) * qa - lam * qb + float(c @ x @ c)
-        return rho, c, xinv
+    ia, ib = np.linalg.inv(a.shape), np.linalg.inv(b.shape)
+    mu, v = scipy.linalg.eigh(0.5 * (ib + ib.T), 0.5 * (ia + ia.T))
+    t = np.linalg.solve(v, b.center - a.center)
+    col = np.sum(v * v, axis=0)
+
+    def rho_at(lam: float) -> float:
+        w = (1 - lam) + lam * mu
+        return 1.0 - float(np.sum((1 - lam) * lam * mu * t * t / w))
 
     def trace_at(lam: float) -> float:
-        rho, _c, xinv = member(lam)
-        return rho * float(np.trace(xinv)) if rho > 0 else math.inf
+        rho = rho_at(lam)
+        return rho * float(np.sum(col / ((1 - lam) + lam * mu))) if rho > 0 else math.inf
 
     # rho(lam) = 1 - min_x [(1 - lam) q_a + lam q_b] is convex in lam: its least value decides emptiness.
-    if member(_argmin_unit(lambda t: member(t)[0], upper=1.0))[0] <= 0.0:
+    if rho_at(_argmin_unit(rho_at, upper=1.0)) <= 0.0:
         return None
     lam = _argmin_unit(trace_at, upper=1.0)
     best = min((trace_at(0.0), 0.0), (trace_at(1.0), 1.0), (trace_at(lam), lam))[1]
@@ -224,8 +225,10 @@ def intersect_ellipsoids(a: Ellipsoid, b: Ellipsoid) -> Ellipsoid | None:
         return a
     if best == 1.0:
         return b
-    rho, c, xinv = member(best)
-    return Ellipsoid(c, rho * xinv * (1.0 + CLOSED_FORM_INFLATION))
+    w = (1 - best) + best * mu
+    centre = a.center + v @ (best * mu * t / w)
+    shape = (v * (rho_at(best) / w)) @ v.T
+    return Ellipsoid(centre, shape * (1.0 + CLOSED_FORM_INFLATION))
 
 
 def _argmin_unit(fn, grid: int = 24, iterations: int = 40, upper: float = 1.0 - 1e-9) -> float:
