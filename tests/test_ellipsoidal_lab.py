@@ -84,6 +84,14 @@ def test_pose_uncertainty_is_needed():
     assert lost > 0
 
 
+def test_lidar_pose_from_the_lab_calibration():
+    from hilloc.config import LidarCalibration
+    from hilloc.estimators.ellipsoidal_lab import lidar_pose_of
+
+    c = LidarCalibration("a", 1.0, 2.0, 0.5, 0.01, 0.002, 0.1, 0.05, 0.0)
+    assert lidar_pose_of(c) == LidarPose(1.0, 2.0, 0.5, 0.1, 0.05, 0.01, 0.002)
+
+
 def test_inconsistent_detection_is_a_fault_and_leaves_the_state():
     ell = EllipsoidalLabLocalizer(lidars(), lab.MAX_SPEED_MPS, Ellipsoid(np.array([0.15, -0.65]), np.eye(2) * 0.01))
     before = ell.state

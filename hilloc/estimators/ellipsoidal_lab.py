@@ -53,6 +53,13 @@ class LidarPose:
     heading_uncertainty_rad: float = 0.0
 
 
+def lidar_pose_of(calibration) -> LidarPose:
+    """From a lidar's calibration (anything with ``hilloc.config.LidarCalibration``'s fields)."""
+    c = calibration
+    return LidarPose(c.x_m, c.y_m, c.heading_rad, c.bearing_bound_rad, c.range_bound_m,
+                     c.position_uncertainty_m, c.heading_uncertainty_rad)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class OmnidirectionalProcess:
     """x+ = x + v_max dt w, ||w|| <= 1."""
