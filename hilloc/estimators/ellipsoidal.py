@@ -498,7 +498,7 @@ class _PredictionSDP:
 
     def __init__(self, n: int, nw: int, m: int) -> None:
         self.n, self.nw, self.m = n, nw, m
-        self._cvxpy = None
+        self._cvxpy: dict[str, _Namespace] = {}  # one per solver: cvxpy recompiles on a solver change
         basis, self._trace = symmetric_basis(n)
         size = 2 * n + nw + m
         q = len(basis)
@@ -533,7 +533,7 @@ class _PredictionSDP:
                 return _Solved("infeasible" if status == "infeasible" else None, method)
             q = len(self._trace)
             return _Solved(status, method, assemble_symmetric(n, x[:q]), None, tuple(float(t) for t in x[q:]))
-        prob = self._cvxpy_problem()
+        prob = self._cvxpy_problem(name)
         prob.ae.value, prob.b.value, prob.lmat.value, prob.g.value = ae, b, lmat, g
         status = _solve_cvxpy(prob.problem, name)
         if status not in ("optimal", "optimal_inaccurate") or prob.p.value is None:
@@ -541,8 +541,8 @@ class _PredictionSDP:
         taus = (float(prob.tz.value), float(prob.tw.value), float(prob.ta.value))
         return _Solved(status, method, np.array(prob.p.value), None, taus)
 
-    def _cvxpy_problem(self):
-        if self._cvxpy is None:
+    def _cvxpy_problem(self, name: str):
+        if name not in self._cvxpy:
             import cvxpy as cp
 
             n, nw, m = self.n, self.nw, self.m
@@ -559,8 +559,8 @@ class _PredictionSDP:
                 [v.lmat.T, zero(np.zeros((m, n))), zero(np.zeros((m, nw))), v.ta * np.eye(m)],
             ])  # fmt: skip
             v.problem = cp.Problem(cp.Minimize(cp.trace(v.p)), [0.5 * (mat + mat.T) >> 0, v.tz + v.tw <= 1])
-            self._cvxpy = v
-        return self._cvxpy
+            self._cvxpy[name] = v
+        return self._cvxpy[name]
 
 
 class _UpdateSDP:
@@ -570,7 +570,7 @@ class _UpdateSDP:
 
     def __init__(self, n: int, k: int) -> None:
         self.n, self.k = n, k
-        self._cvxpy = None
+        self._cvxpy: dict[str, _Namespace] = {}  # one per solver: cvxpy recompiles on a solver change
         basis, self._trace = symmetric_basis(n)
         q = len(basis)
         fs = np.zeros((q + n + 3, n + k, n + k))
@@ -604,7 +604,7 @@ class _UpdateSDP:
                 return _Solved("infeasible" if status == "infeasible" else None, method)
             taus = tuple(float(t) for t in x[q + n :])
             return _Solved(status, method, assemble_symmetric(n, x[:q]), np.array(x[q : q + n]), taus)
-        prob = self._cvxpy_problem()
+        prob = self._cvxpy_problem(name)
         prob.psi0.value, prob.x_lin.value = psi0, x_lin
         for par, val in zip(prob.s, s_blocks, strict=True):
             par.value = val
@@ -614,8 +614,8 @@ class _UpdateSDP:
         taus = tuple(float(t.value) for t in prob.t)
         return _Solved(status, method, np.array(prob.p.value), np.array(prob.d.value), taus)
 
-    def _cvxpy_problem(self):
-        if self._cvxpy is None:
+    def _cvxpy_problem(self, name: str):
+        if name not in self._cvxpy:
             import cvxpy as cp
 
             n, k = self.n, self.k
@@ -629,8 +629,8 @@ class _UpdateSDP:
             s = v.s[0] + v.t[0] * v.s[1] + v.t[1] * v.s[2] + v.t[2] * v.s[3]
             mat = cp.bmat([[v.p, x], [x.T, s]])
             v.problem = cp.Problem(cp.Minimize(cp.trace(v.p)), [0.5 * (mat + mat.T) >> 0])
-            self._cvxpy = v
-        return self._cvxpy
+            self._cvxpy[name] = v
+        return self._cvxpy[name]
 
 
 class _Namespace:
