@@ -163,12 +163,13 @@ def _ellipsoid(args: argparse.Namespace) -> int:
 
     from hilloc.simulation.calafiore import monte_carlo, write_rrd
 
-    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf")
+    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf", "ekf_matched")
     labels = {
         "robust": "robust, L_c bounded (guaranteed)",
         "robust_appendix_c": "robust, L_c by Appendix C norm",
         "robust_paper_lc0": "robust, L_c = 0 (paper; not guaranteed)",
         "ekf": "EKF, 99 % ellipsoid (r = 3.5)",
+        "ekf_matched": "EKF, Q and R of the true noise, 99 %",
     }
     summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods)
     print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..)")
@@ -184,7 +185,7 @@ def _ellipsoid(args: argparse.Namespace) -> int:
             f"{mu.step_ms:.3f} +- {sd.step_ms:.3f}",
         ]
         print(f"{labels[m]:42s} {cells[0]:>18s} {cells[1]:>16s} {cells[2]:>18s} {cells[3]:>18s} {cells[4]:>14s}")
-    for m in methods[:-1]:
+    for m in methods[:3]:
         if summary.faults[m]:
             print(f"{labels[m]}: {summary.faults[m]} measurement faults (datum dropped, prediction carried)")
     if args.json:

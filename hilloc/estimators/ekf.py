@@ -35,6 +35,7 @@ class ExtendedKalmanFilter:
     """The EKF in the same predict / update / state interface as the ellipsoidal filter.
 
     ``radius``: the confidence ellipsoid's r (default: the chi-square r for 99 %).
+    ``bound_to_sigma`` converts B to Q, ``measurement_bound_to_sigma`` (default the same) D to R.
     """
 
     def __init__(
@@ -44,10 +45,12 @@ class ExtendedKalmanFilter:
         covariance: np.ndarray,
         radius: float | None = None,
         bound_to_sigma: float = BOUND_TO_SIGMA,
+        measurement_bound_to_sigma: float | None = None,
     ) -> None:
         mean = np.asarray(mean, dtype=float).reshape(-1)
         self.process = process
         self.bound_to_sigma = bound_to_sigma
+        self.measurement_bound_to_sigma = measurement_bound_to_sigma or bound_to_sigma
         self.radius = radius if radius is not None else confidence_radius(0.99, mean.size)
         self._kf = FilterPyEKF(dim_x=mean.size, dim_z=1)
         self._kf.x = mean.copy()
@@ -84,7 +87,7 @@ class ExtendedKalmanFilter:
             y,
             HJacobian=lambda _x: c,
             Hx=lambda _x: np.atleast_1d(h_hat),
-            R=d @ d.T / self.bound_to_sigma**2,
+            R=d @ d.T / self.measurement_bound_to_sigma**2,
             residual=model.residual,
         )
         self._kf.x = np.asarray(self._kf.x, dtype=float).reshape(-1)

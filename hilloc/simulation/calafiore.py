@@ -214,6 +214,8 @@ def run_once(
     for name in methods:
         if name == "ekf":
             filters[name] = ExtendedKalmanFilter(process, start, p0 / 3.5**2, radius=3.5)
+        elif name == "ekf_matched":
+            filters[name] = _matched_ekf(process, start, p0, sim)
         else:
             filters[name] = EllipsoidalFilter(process, Ellipsoid(start, p0), ROBUST_VARIANTS[name])
     truth, nominal = [], []
@@ -243,7 +245,7 @@ def run_once(
             for wall, y in readings:
                 filt.update(np.array([y]), SonarWallReading(wall, _REMAINDER_OF.get(name, "none")))
             elapsed[name] += time.perf_counter() - t0
-            est = filt.state if name == "ekf" else filt.state.ellipsoid
+            est = filt.state if name.startswith("ekf") else filt.state.ellipsoid
             sets[name].append(est)
             pos = from_chained(est.center)
             sq_err[name] += (pos[0] - x[0]) ** 2 + (pos[1] - x[1]) ** 2
@@ -254,7 +256,7 @@ def run_once(
     steps = HORIZON_STEPS
     for name, filt in filters.items():
         extra = {}
-        if name != "ekf":
+        if not name.startswith("ekf"):
             c = filt.counters
             extra = dict(
                 faults=c.faults, guaranteed=filt.state.guaranteed, inflated=c.inflated, unverified=c.unverified
@@ -268,6 +270,16 @@ def run_once(
             **extra,
         )
     return results, RunTrace(truth, nominal, sets)
+
+
+def _matched_ekf(process: ChainedUnicycle, start: np.ndarray, p0: np.ndarray, sim: int) -> ExtendedKalmanFilter:
+    """The EKF a Kalman-filter user would tune to the noise actually drawn: Q and R are its
+    second moments (simulation 2: E[w w^T] = I / 5 in the unit ball, E[v^2] = 1 / 3 on [0, 1]),
+    the 99 % ellipsoid from the chi-square inverse (r = 3.37). Simulation 1: the paper's EKF."""
+    if sim == 1:
+        return ExtendedKalmanFilter(process, start, p0 / 3.5**2, radius=3.5)
+    return ExtendedKalmanFilter(process, start, p0 / 5.0, bound_to_sigma=math.sqrt(5.0),
+                                measurement_bound_to_sigma=math.sqrt(3.0))  # fmt: skip
 
 
 def _draw_ball(rng: np.random.Generator, dim: int, sim: int) -> np.ndarray:
