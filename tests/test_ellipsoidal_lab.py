@@ -84,6 +84,26 @@ def test_pose_uncertainty_is_needed():
     assert lost > 0
 
 
+def test_late_detection_folds_in_soundly():
+    """The live loop's recipe for a detection `lag` seconds old: grow by v_max lag, update,
+    grow again, intersect with the current set; the marker stays inside."""
+    rng = np.random.default_rng(6)
+    path = omni_walk((0.15, -0.65), 80, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
+    ell = EllipsoidalLabLocalizer(lidars(0.0, 0.0), lab.MAX_SPEED_MPS, field_ball())
+    for k in range(1, 80):
+        i = k % 3
+        ell.predict(lab.SCAN_PERIOD_S)
+        det = detect(lab.LIDAR_POSES[i], path[k - 1], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng, "extreme")
+        now = ell.state
+        ell.predict(lab.SCAN_PERIOD_S)  # back in time: the bound is symmetric
+        assert ell.update({i: [det]}).ok
+        ell.predict(lab.SCAN_PERIOD_S)
+        assert ell.intersect_with(now.ellipsoid, "late").ok
+        assert ell.state.ellipsoid.contains(path[k])
+    outline = ell.state.ellipsoid.outline(32)
+    assert outline.shape == (33, 2) and np.allclose(outline[0], outline[-1])
+
+
 def test_lidar_pose_from_the_lab_calibration():
     from hilloc.config import LidarCalibration
     from hilloc.estimators.ellipsoidal_lab import lidar_pose_of

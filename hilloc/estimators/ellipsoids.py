@@ -95,6 +95,13 @@ class Ellipsoid:
             return q < 1.0
         return exact_quadratic_form(self.shape, np.asarray(point, dtype=float).reshape(-1) - self.center) <= 1
 
+    def outline(self, samples: int = 64) -> np.ndarray:
+        """Points (samples + 1, 2) on the boundary of a 2-D ellipsoid, closed (for drawing)."""
+        if self.dim != 2:
+            raise ValueError(f"Ellipsoid.outline needs a 2-D ellipsoid, got {self.dim}-D; project it first")
+        t = np.linspace(0.0, 2 * math.pi, samples + 1)
+        return self.center + np.column_stack((np.cos(t), np.sin(t))) @ self.factor.T
+
     def minkowski_sum(self, other: Ellipsoid) -> Ellipsoid:
         """Min-trace outer ellipsoid of self (+) other (see ``minkowski_outer``)."""
         return Ellipsoid(self.center + other.center, minkowski_outer([self.shape, other.shape]))
