@@ -50,9 +50,11 @@ def single_run(steps: int) -> None:
     for name, colour in (("set_method", "tab:blue"), ("fastslam", "tab:green")):
         rows = [getattr(s, name) for s in run]
         axes[0].step(k, [r.body_contained + 0.02 * (name == "fastslam") for r in rows], color=colour, label=name)
+        axes[0].step(k, [r.heading_contained - 0.04 + 0.02 * (name == "fastslam") for r in rows], "--",
+                     color=colour, label=f"{name} heading")  # fmt: skip
         axes[1].plot(k, [r.m1 for r in rows], color=colour, label=name)
         axes[2].plot(k, [math.degrees(r.m2_rad) for r in rows], color=colour, label=name)
-    axes[0].set_ylabel("body contained")
+    axes[0].set_ylabel("body (-) / heading (--) contained")
     axes[1].set_ylabel("m1")
     axes[2].set_ylabel("m2 (deg)")
     axes[2].set_xlabel("step (dt = 0.5 s)")
@@ -64,29 +66,32 @@ def single_run(steps: int) -> None:
 
 def sweeps(runs: int, steps: int) -> None:
     print(f"## Sensitivity ({runs} seeded runs of {steps} steps per point; mean +- std)\n")
-    fig, axes = plt.subplots(2, len(SWEEPS), figsize=(4 * len(SWEEPS), 6))
+    fig, axes = plt.subplots(3, len(SWEEPS), figsize=(4 * len(SWEEPS), 9))
     for col, (label, (values, to_kwargs)) in enumerate(SWEEPS.items()):
         print(f"### {label}\n")
-        print("| value | set m1 | FastSLAM m1 | set m2 (deg) | FastSLAM m2 (deg) | FastSLAM body contained |")
-        print("| --- | --- | --- | --- | --- | --- |")
-        stats = {"set_method": ([], []), "fastslam": ([], [])}
+        print("| value | set m1 | FastSLAM m1 | set m2 (deg) | FastSLAM m2 (deg) | set body / heading contained "
+              "| FastSLAM body / heading contained |")  # fmt: skip
+        print("| --- | --- | --- | --- | --- | --- | --- |")
+        stats = {"set_method": ([], [], [], []), "fastslam": ([], [], [], [])}
         for value in values:
-            per = {"set_method": ([], []), "fastslam": ([], [])}
-            contained = []
+            per = {"set_method": ([], [], [], []), "fastslam": ([], [], [], [])}
             for seed in range(runs):
                 run = run_valet(steps, seed=seed, **to_kwargs(value))
                 check_contained(run, f"{label} = {value}, seed {seed}")
                 for name in per:
-                    per[name][0].append(np.mean([getattr(s, name).m1 for s in run]))
-                    per[name][1].append(math.degrees(np.mean([getattr(s, name).m2_rad for s in run])))
-                contained.append(np.mean([s.fastslam.body_contained for s in run]))
+                    rows = [getattr(s, name) for s in run]
+                    per[name][0].append(np.mean([r.m1 for r in rows]))
+                    per[name][1].append(math.degrees(np.mean([r.m2_rad for r in rows])))
+                    per[name][2].append(np.mean([r.body_contained for r in rows]))
+                    per[name][3].append(np.mean([r.heading_contained for r in rows]))
             for name in per:
-                stats[name][0].append((np.mean(per[name][0]), np.std(per[name][0])))
-                stats[name][1].append((np.mean(per[name][1]), np.std(per[name][1])))
+                for q in range(4):
+                    stats[name][q].append((np.mean(per[name][q]), np.std(per[name][q])))
             s, f = per["set_method"], per["fastslam"]
             print(f"| {value} | {np.mean(s[0]):.3f} +- {np.std(s[0]):.3f} | {np.mean(f[0]):.3f} +- {np.std(f[0]):.3f} "
                   f"| {np.mean(s[1]):.2f} +- {np.std(s[1]):.2f} | {np.mean(f[1]):.2f} +- {np.std(f[1]):.2f} "
-                  f"| {100 * np.mean(contained):.1f} % |")  # fmt: skip
+                  f"| {100 * np.mean(s[2]):.1f} / {100 * np.mean(s[3]):.1f} % "
+                  f"| {100 * np.mean(f[2]):.1f} / {100 * np.mean(f[3]):.1f} % |")  # fmt: skip
         print()
         for row, metric in enumerate(("m1", "m2 (deg)")):
             for name, colour in (("set_method", "tab:blue"), ("fastslam", "tab:green")):
@@ -95,10 +100,49 @@ def sweeps(runs: int, steps: int) -> None:
                 axes[row, col].errorbar(values, mean, yerr=std, color=colour, label=name, capsize=3)
             axes[row, col].set_xlabel(label)
             axes[row, col].set_ylabel(metric)
+        for name, colour in (("set_method", "tab:blue"), ("fastslam", "tab:green")):
+            for q, style, what in ((2, "-", "body"), (3, "--", "heading")):
+                mean = [100 * m for m, _ in stats[name][q]]
+                axes[2, col].plot(values, mean, style, color=colour, marker="o", label=f"{name} {what}")
+        axes[2, col].set_xlabel(label)
+        axes[2, col].set_ylabel("contained (% of steps)")
+        axes[2, col].set_ylim(-5, 105)
     axes[0, 0].legend()
+    axes[2, 0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(FIGURES / "valet_sensitivity.png", dpi=100)
     plt.close(fig)
+
+
+def particle_sweep(runs: int, steps: int) -> None:
+    """FastSLAM as its community would run it: 100, 1,000, 10,000 particles; the first
+    comparison's setting (variance-matched Gaussian, no roughening) against the default
+    (likelihood tempered x2, roughening K = 0.2) and the soft uniform likelihood."""
+    variants = {
+        "Gaussian, no roughening (first comparison)": {"temper": 1.0, "roughening": 0.0},
+        "Gaussian tempered x2 + roughening (default)": {},
+        "soft uniform + roughening": {"likelihood": "uniform"},
+    }
+    print(f"## FastSLAM baseline: particles and likelihood ({runs} seeded runs of {steps} steps; mean)\n")
+    print("| FastSLAM | particles | body contained | heading contained | m1 | m2 (deg) | ms/step |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    set_rows = []
+    for label, options in variants.items():
+        for particles in (100, 1000, 10000):
+            rows = []
+            for seed in range(runs):
+                run = run_valet(steps, seed=seed, particles=particles, fastslam_options=options)
+                check_contained(run, f"{label}, {particles} particles, seed {seed}")
+                rows.extend(s.fastslam for s in run)
+                set_rows.extend(s.set_method for s in run)
+            print(f"| {label} | {particles} | {100 * np.mean([r.body_contained for r in rows]):.1f} % "
+                  f"| {100 * np.mean([r.heading_contained for r in rows]):.1f} % | {np.mean([r.m1 for r in rows]):.3f} "
+                  f"| {math.degrees(np.mean([r.m2_rad for r in rows])):.2f} "
+                  f"| {1000 * np.median([r.seconds for r in rows]):.1f} |")  # fmt: skip
+    print(f"| (set method, same runs) | | {100 * np.mean([r.body_contained for r in set_rows]):.1f} % "
+          f"| {100 * np.mean([r.heading_contained for r in set_rows]):.1f} % | {np.mean([r.m1 for r in set_rows]):.3f} "
+          f"| {math.degrees(np.mean([r.m2_rad for r in set_rows])):.2f} "
+          f"| {1000 * np.median([r.seconds for r in set_rows]):.1f} |\n")  # fmt: skip
 
 
 def self_calibration(steps: int) -> None:
@@ -132,6 +176,7 @@ def main() -> None:
     t0 = time.perf_counter()
     single_run(args.steps)
     sweeps(args.runs, args.steps)
+    particle_sweep(min(args.runs, 3), args.steps)
     self_calibration(args.steps)
     print(f"(all of the above: {time.perf_counter() - t0:.0f} s)")
 

@@ -73,3 +73,13 @@ SWEEP_EXTREMES = [
 def test_set_method_contains_at_every_sweep_extreme(overrides):
     for s in run_valet(steps=15, seed=5, particles=20, **overrides):
         assert s.set_method.body_contained and s.set_method.heading_contained, (overrides, s.step)
+
+
+def test_fastslam_options_are_checked_and_the_accepted_baseline_contains_more():
+    with pytest.raises(ValueError, match="temper"):
+        FastSLAM((0.0, 0.0, 0.0), 0.0, 0.0, [(10.0, 0.0, math.pi)], 0.0, 0.0, car_geometry(), 2.1, 0.0, 0.0,
+                 math.radians(1.0), 0.1, temper=0.5)  # fmt: skip
+    first = run_valet(steps=30, seed=0, particles=1000, fastslam_options={"temper": 1.0, "roughening": 0.0})
+    accepted = run_valet(steps=30, seed=0, particles=1000)
+    rate = [sum(s.fastslam.body_contained for s in run) for run in (first, accepted)]
+    assert rate[1] > rate[0]

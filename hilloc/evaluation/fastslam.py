@@ -5,7 +5,9 @@ same initial sets the set method starts from. A step samples the control noise (
 within e_v, e_delta) through the bicycle model of eq. (3); an update associates each
 detection with the particle's nearest predicted marker (latent correspondence, per
 particle), weights by a Gaussian likelihood whose variance matches the uniform noise
-(bound^2 / 3), and resamples (systematic) when the effective sample size falls below N / 2.
+(bound^2 / 3; ``temper`` widens it; ``likelihood="uniform"``: the true noise's density with
+soft edges), and resamples (systematic) when the effective sample size falls below N / 2,
+then roughens (``roughening=0``: none, as in the first comparison).
 The body estimate is the convex hull of every particle's markers, the heading estimate the
 arc spanned by the particles' headings, as in the paper. Cameras are not refined per
 particle (the paper's particles keep their sampled camera states too).
@@ -39,7 +41,19 @@ class FastSLAM:
         range_bound_m: float | None,
         particles: int = 100,
         seed: int = 0,
+        likelihood: str = "gaussian",
+        roughening: float = 0.2,
+        temper: float = 2.0,
     ) -> None:
+        if likelihood not in ("uniform", "gaussian"):
+            raise ValueError(f"FastSLAM likelihood must be uniform or gaussian, got {likelihood!r}")
+        if roughening < 0:
+            raise ValueError(f"FastSLAM roughening must be >= 0, got {roughening}")
+        if temper < 1:
+            raise ValueError(f"FastSLAM temper must be >= 1 (a widened likelihood), got {temper}")
+        self.likelihood = likelihood
+        self.roughening = roughening
+        self.temper = temper
         self.rng = np.random.default_rng(seed)
         n = particles
         u = self.rng.uniform
@@ -90,9 +104,9 @@ class FastSLAM:
             distance = np.hypot(dx, dy)
             for det in dets:
                 eb = (det.bearing_rad - bearing + np.pi) % (2 * np.pi) - np.pi
-                cost = (eb / self.sigma_b) ** 2
+                cost = self._cost(eb, self.sigma_b)
                 if self.sigma_r is not None and det.range_m is not None:
-                    cost = cost + ((det.range_m - distance) / self.sigma_r) ** 2
+                    cost = cost + self._cost(det.range_m - distance, self.sigma_r)
                 log_w += -0.5 * cost.min(axis=1)  # nearest marker per particle
         log_w -= log_w.max()
         w = np.exp(log_w)
@@ -100,12 +114,30 @@ class FastSLAM:
         if 1.0 / np.sum(self.weights**2) < len(self.weights) / 2:
             self._resample()
 
+    def _cost(self, error: np.ndarray, sigma: float) -> np.ndarray:
+        """-2 log likelihood. "gaussian": variance matched to the uniform noise (bound^2 / 3),
+        tempered by widening sigma ``temper`` times (the likelihood to the power 1 / temper^2).
+        "uniform": the true noise's density, flat within the bound (sigma sqrt(3)), with Gaussian
+        shoulders of a tenth of the bound outside it so that a finite particle set is not wiped
+        out by one datum (a tempered uniform)."""
+        if self.likelihood == "gaussian":
+            return (error / (sigma * self.temper)) ** 2
+        bound = sigma * math.sqrt(3.0)
+        return (np.maximum(np.abs(error) - bound, 0.0) / (0.1 * bound)) ** 2
+
     def _resample(self) -> None:
+        """Systematic resampling, then roughening (Gordon, Salmond and Smith 1993): each pose
+        component gets N(0, (K E N^(-1/d))^2) jitter, E its spread over the particles, d = 3."""
         n = len(self.weights)
         positions = (self.rng.random() + np.arange(n)) / n
         index = np.minimum(np.searchsorted(np.cumsum(self.weights), positions), n - 1)
         self.pose, self.cameras = self.pose[index], self.cameras[index]
         self.weights = np.full(n, 1.0 / n)
+        if self.roughening > 0:
+            spread = self.pose.max(axis=0) - self.pose.min(axis=0)
+            self.pose = self.pose + self.rng.normal(0.0, 1.0, self.pose.shape) * (
+                self.roughening * spread * n ** (-1 / 3)
+            )
 
     def body(self) -> ConvexPolygon:
         return ConvexPolygon.hull(self.markers().reshape(-1, 2))

@@ -65,13 +65,15 @@ def run_valet(
     particles: int = 100,
     loop_radius_m: float = 8.0,
     rrd_path: str | None = None,
+    fastslam_options: dict | None = None,
     **overrides: float,
 ) -> list[ValetStep]:
     """One seeded run. ``overrides`` change VehicleScenario's bounds and initial set sizes
     (bearing_bound_rad, range_bound_m, speed_bound_mps, steering_bound_rad,
     marker_half_width_m, sensor_half_width_m, sensor_heading_half_width_rad). With
     ``rrd_path``, the run is also recorded for Rerun: the set method's body set, FastSLAM's
-    particle hull and particles, the true body and the cameras' sets, per step."""
+    particle hull and particles, the true body and the cameras' sets, per step.
+    ``fastslam_options``: FastSLAM's likelihood and roughening (default: the accepted baseline)."""
     scenario = VehicleScenario(parking_lot_cameras(), car_geometry(), Pose2D(-8.0, -8.0, 0.0), seed=seed, **overrides)
     setm = scenario.localizer()
     fast = FastSLAM(
@@ -89,6 +91,7 @@ def run_valet(
         range_bound_m=scenario.range_bound_m,
         particles=particles,
         seed=seed + 1000,
+        **(fastslam_options or {}),
     )
     steer = math.atan(scenario.wheelbase_m / loop_radius_m)
     log = _Recorder(rrd_path) if rrd_path else None
