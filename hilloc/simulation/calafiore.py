@@ -332,16 +332,31 @@ def monte_carlo(sim: int, seed: int, runs: int, methods: tuple[str, ...]) -> tup
 def write_rrd(trace: RunTrace, path: str, sim: int) -> None:
     """The path, the truth and each method's position set over time (relative to the world)."""
     import rerun as rr
+    import rerun.blueprint as rrb
 
     rec = rr.RecordingStream("hilloc-ellipsoid", recording_id=f"calafiore-sim{sim}")
     rec.set_sinks(rr.FileSink(path))
+    rec.send_blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(name="room: truth and each method's position set", origin="world"),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="contains the truth (1) or not (0)", origin="metrics/contained"),
+                rrb.TimeSeriesView(name="tr P", origin="metrics/trace"),
+            ),
+            column_shares=[2, 1],
+        )
+    )
     colors = {"robust": (40, 160, 255), "ekf": (255, 120, 40), "robust_paper_lc0": (120, 220, 120),
-              "robust_appendix_c": (200, 80, 200)}  # fmt: skip
+              "robust_appendix_c": (200, 80, 200), "ekf_matched": (255, 220, 60)}  # fmt: skip
     nominal_xy = [from_chained(n)[:2].tolist() for n in trace.nominal]
     truth_xy = [from_chained(t)[:2].tolist() for t in trace.truth]
     room = [[-2, -10], [25, -10], [25, 14], [-2, 14], [-2, -10]]
     rec.log("world/nominal_path", rr.LineStrips2D([nominal_xy], colors=[(150, 150, 150)]), static=True)
     rec.log("world/walls", rr.LineStrips2D([room], colors=[(200, 200, 200)]), static=True)
+    for name in trace.sets:
+        for kind in ("contained", "trace"):
+            line = rr.SeriesLines(colors=[colors.get(name, (200, 200, 200))], names=[name])
+            rec.log(f"metrics/{kind}/{name}", line, static=True)
     for k, xi in enumerate(trace.truth):
         rec.set_time("time", duration=(k + 1) * PERIOD_S)
         rec.log("world/truth", rr.Points2D([from_chained(xi)[:2]], radii=0.03, colors=[(255, 255, 255)]))
@@ -350,8 +365,8 @@ def write_rrd(trace: RunTrace, path: str, sim: int) -> None:
             outline = position_outline(sets[k])
             rec.log(f"world/{name}/set", rr.LineStrips2D([outline], colors=[colors.get(name, (200, 200, 200))]))
             rec.log(f"world/{name}/centre", rr.Points2D([from_chained(sets[k].center)[:2]], radii=0.02))
-            rec.log(f"metrics/{name}/contained", rr.Scalars(float(sets[k].contains(xi))))
-            rec.log(f"metrics/{name}/trace", rr.Scalars(sets[k].trace))
+            rec.log(f"metrics/contained/{name}", rr.Scalars(float(sets[k].contains(xi))))
+            rec.log(f"metrics/trace/{name}", rr.Scalars(sets[k].trace))
     rec.flush()
 
 
