@@ -85,8 +85,7 @@ def test_pose_uncertainty_is_needed():
 
 
 def test_late_detection_folds_in_soundly():
-    """The live loop's recipe for a detection `lag` seconds old: grow by v_max lag, update,
-    grow again, intersect with the current set; the marker stays inside."""
+    """A detection one scan old, folded in by ``fold_late``: the marker stays inside."""
     rng = np.random.default_rng(6)
     path = omni_walk((0.15, -0.65), 80, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
     ell = EllipsoidalLabLocalizer(lidars(0.0, 0.0), lab.MAX_SPEED_MPS, field_ball())
@@ -94,14 +93,24 @@ def test_late_detection_folds_in_soundly():
         i = k % 3
         ell.predict(lab.SCAN_PERIOD_S)
         det = detect(lab.LIDAR_POSES[i], path[k - 1], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng, "extreme")
-        now = ell.state
-        ell.predict(lab.SCAN_PERIOD_S)  # back in time: the bound is symmetric
-        assert ell.update({i: [det]}).ok
-        ell.predict(lab.SCAN_PERIOD_S)
-        assert ell.intersect_with(now.ellipsoid, "late").ok
-        assert ell.state.ellipsoid.contains(path[k])
+        assert ell.fold_late({i: [det]}, lab.SCAN_PERIOD_S).ok
+        judgement = ell.judge(path[k])
+        assert judgement.marker_inside and judgement.guaranteed
+    assert ell.state.ellipsoid.volume_2d() < 0.15
     outline = ell.state.ellipsoid.outline(32)
     assert outline.shape == (33, 2) and np.allclose(outline[0], outline[-1])
+
+
+def test_ekf_restore_and_reinitialize():
+    ekf = EkfLabLocalizer(lidars(), lab.MAX_SPEED_MPS, np.array([0.15, -0.65]), np.eye(2) * 0.01)
+    before = ekf.state
+    ekf.predict(1.0)
+    ekf.update({0: [Detection(0.2, 1.0)]})
+    assert not np.allclose(ekf.state.center, before.center)
+    ekf.restore(before)
+    np.testing.assert_allclose(ekf.state.shape, before.shape)
+    np.testing.assert_allclose(ekf.state.center, before.center)
+    assert not ekf.judge(np.array([5.0, 5.0])).marker_inside and not ekf.judge(before.center).guaranteed
 
 
 def test_lidar_pose_from_the_lab_calibration():

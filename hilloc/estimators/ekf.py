@@ -57,6 +57,11 @@ class ExtendedKalmanFilter:
         self._kf.P = np.array(covariance, dtype=float)
         self._kf.B = np.eye(mean.size)
 
+    def reset(self, mean: np.ndarray, covariance: np.ndarray) -> None:
+        """Start again from this mean and covariance."""
+        self._kf.x = np.asarray(mean, dtype=float).reshape(-1).copy()
+        self._kf.P = np.array(covariance, dtype=float)
+
     @property
     def mean(self) -> np.ndarray:
         return np.array(self._kf.x, dtype=float).reshape(-1)

@@ -147,6 +147,15 @@ def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
 
 
 @dataclass(frozen=True)
+class LabJudgement:
+    """The check against ground truth at one step."""
+
+    marker_inside: bool
+    area_m2: float
+    guaranteed: bool
+
+
+@dataclass(frozen=True)
 class LabStepStatus:
     """The outcome of one update: ``ok`` False when no detection of some lidar was possible
     (a bound or the one-bar assumption violated); the state is then left as it was."""
@@ -193,6 +202,32 @@ class EllipsoidalLabLocalizer:
             return LabStepStatus(False, cause=cause)
         self.filter.restore(EllipsoidalState(joint, self.state.guaranteed))
         return LabStepStatus(True)
+
+    def fold_late(self, detections_by_sensor: Mapping[int, Sequence[Detection]], lag_s: float) -> LabStepStatus:
+        """Detections ``lag_s`` seconds older than the set (the live loop's late detections):
+        grow by v_max lag (the bound is symmetric, so this holds where the marker was then),
+        update, grow again and intersect with the current set. On an empty result the state is
+        left as it was."""
+        now = self.state
+        self.predict(lag_s)
+        status = self.update(detections_by_sensor)
+        if not status.ok:
+            self.restore(now)
+            return status
+        self.predict(lag_s)
+        joint = self.intersect_with(now.ellipsoid, "a late detection and the current set")
+        if not joint.ok:
+            self.restore(now)
+            return joint
+        return status
+
+    def judge(self, truth_xy) -> LabJudgement:
+        """Containment of the true marker (exact near the boundary). The body set is the marker
+        set grown by the robot's radius, so it holds the true robot disk exactly when this holds."""
+        ellipsoid = self.state.ellipsoid
+        return LabJudgement(
+            ellipsoid.contains(np.asarray(truth_xy, float)), ellipsoid.volume_2d(), self.state.guaranteed
+        )
 
     def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> LabStepStatus:
         """Each lidar's detections in turn: gate, then the chosen one's range and bearing."""
@@ -270,10 +305,27 @@ class EkfLabLocalizer:
 
     @property
     def state(self) -> Ellipsoid:
+        """The 99 % confidence ellipsoid E(mean, r^2 P)."""
         return self.filter.state
 
     def predict(self, dt_s: float, control=None) -> None:
         self.filter.predict(dt_s, control)
+
+    def restore(self, state: Ellipsoid) -> None:
+        """Back to an earlier ``state`` (mean and covariance recovered from it)."""
+        self.filter.reset(state.center, state.shape / self.filter.radius**2)
+
+    def reinitialize(self, mean, covariance) -> None:
+        self.filter.reset(mean, covariance)
+
+    def fold_late(self, detections_by_sensor: Mapping[int, Sequence[Detection]], lag_s: float) -> LabStepStatus:
+        """An EKF has no sound way back in time: late detections are applied as if current
+        (what a filter without a state history does; the lag is ignored)."""
+        return self.update(detections_by_sensor)
+
+    def judge(self, truth_xy) -> LabJudgement:
+        ellipsoid = self.state
+        return LabJudgement(ellipsoid.contains(np.asarray(truth_xy, float)), ellipsoid.volume_2d(), False)
 
     def update(self, detections_by_sensor: Mapping[int, Sequence[Detection]]) -> LabStepStatus:
         used = 0
