@@ -97,8 +97,9 @@ def test_late_detection_folds_in_soundly():
         judgement = ell.judge(path[k])
         assert judgement.marker_inside and judgement.guaranteed
     assert ell.state.ellipsoid.volume_2d() < 0.15
-    outline = ell.state.ellipsoid.outline(32)
+    outline = ell.outline(32)
     assert outline.shape == (33, 2) and np.allclose(outline[0], outline[-1])
+    assert all(ell.state.ellipsoid.normalized_distance(p) == pytest.approx(1.0) for p in outline)
 
 
 def test_ekf_restore_and_reinitialize():
@@ -111,6 +112,7 @@ def test_ekf_restore_and_reinitialize():
     np.testing.assert_allclose(ekf.state.shape, before.shape)
     np.testing.assert_allclose(ekf.state.center, before.center)
     assert not ekf.judge(np.array([5.0, 5.0])).marker_inside and not ekf.judge(before.center).guaranteed
+    assert ekf.outline(16).shape == (17, 2)
 
 
 def test_lidar_pose_from_the_lab_calibration():

@@ -221,6 +221,10 @@ class EllipsoidalLabLocalizer:
             return joint
         return status
 
+    def outline(self, samples: int = 64) -> np.ndarray:
+        """The set's boundary, (samples + 1, 2), for drawing."""
+        return self.state.ellipsoid.outline(samples)
+
     def judge(self, truth_xy) -> LabJudgement:
         """Containment of the true marker (exact near the boundary). The body set is the marker
         set grown by the robot's radius, so it holds the true robot disk exactly when this holds."""
@@ -322,6 +326,10 @@ class EkfLabLocalizer:
         """An EKF has no sound way back in time: late detections are applied as if current
         (what a filter without a state history does; the lag is ignored)."""
         return self.update(detections_by_sensor)
+
+    def outline(self, samples: int = 64) -> np.ndarray:
+        """The confidence ellipsoid's boundary, (samples + 1, 2), for drawing."""
+        return self.state.outline(samples)
 
     def judge(self, truth_xy) -> LabJudgement:
         ellipsoid = self.state
