@@ -280,8 +280,9 @@ def test_simulation_2_robust_always_contains_and_ekf_rarely():
 
 
 def test_cli_json_has_exactly_the_issues_keys(tmp_path, capsys):
-    out = tmp_path / "e.json"
-    assert main(["ellipsoid", "--sim", "2", "--runs", "1", "--json", str(out)]) == 0
+    out, rrd = tmp_path / "e.json", tmp_path / "e.rrd"
+    assert main(["ellipsoid", "--sim", "2", "--runs", "1", "--json", str(out), "--rrd", str(rrd)]) == 0
+    assert rrd.stat().st_size > 10_000
     data = json.loads(out.read_text())
     assert set(data) == {"sim", "runs", "robust", "ekf"}
     assert data["sim"] == 2 and data["runs"] == 1
