@@ -154,3 +154,49 @@ def test_ekf_on_the_lab_tracks_and_says_nothing_guaranteed():
         ekf.update({i: [detect(lab.LIDAR_POSES[i], path[k], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng)]})
         errors.append(np.linalg.norm(ekf.state.center - path[k]))
     assert np.mean(errors[20:]) < 0.05
+
+
+def test_on_the_pipelines_detections_in_completion_order():
+    """The detections LabPipeline makes of simulated scans (late ones the rule), folded into the
+    ellipsoid with the pipeline's timing rules: the bar stays inside at every fold."""
+    from dataclasses import replace
+
+    from hilloc.config import load_calibration, load_hardware
+    from hilloc.estimators.ellipsoidal_lab import lidar_pose_of
+    from hilloc.live.pipeline import LabPipeline
+    from hilloc.perception.bar_detector import DetectorConfig
+    from hilloc.simulation.scans import simulate_scan
+    from hilloc.simulation.scene import Scene
+
+    e_a, e_r = math.radians(1.0), 0.02
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    bounds = tuple(replace(c, bearing_bound_rad=math.radians(4.0), range_bound_m=0.05) for c in calibration.lidars)
+    calibration = replace(calibration, lidars=bounds)
+    scene = Scene()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=e_a, range_noise_m=e_r)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    lidars = [lidar_pose_of(calibration.lidar(h.lidar_id)) for h in hardware.lidars]
+    ell = EllipsoidalLabLocalizer(lidars, calibration.max_speed_mps, ball_around(hardware.field_polygon))
+    rng, period, offsets = np.random.default_rng(0), 1 / 5.5, (0.0, 0.061, 0.122)
+    plan = sorted((k * period + offsets[i] + period, i, k * period + offsets[i]) for k in range(40) for i in range(3))
+    clock, folds, late = None, 0, 0
+    for _, i, t0 in plan:
+        result = pipeline.process(simulate_scan(scene, f"lidar{i + 1}", lab.LIDAR_POSES[i], t0, rng, e_a, e_r)[0])
+        if result is None:
+            continue
+        measurement = {pipeline.lidar_index[result.lidar_id]: [d.as_detection() for d in result.detections]}
+        t = sum(d.time_s for d in result.detections) / len(result.detections)
+        if clock is None or t >= clock:
+            if clock is not None:
+                ell.predict(t - clock)
+            clock = t
+            status = ell.update(measurement)
+        else:
+            late += 1
+            status = ell.fold_late(measurement, clock - t)
+        assert status.ok, status
+        assert ell.judge(scene.bar_centre(clock)).marker_inside
+        folds += 1
+    assert folds > 80 and late > 10
+    assert ell.state.ellipsoid.volume_2d() < 0.1
