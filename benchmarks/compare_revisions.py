@@ -50,7 +50,8 @@ def main() -> None:
         subprocess.run(["git", "worktree", "add", "--detach", str(other), args.against], cwd=ROOT, check=True,
                        capture_output=True)  # fmt: skip
         try:
-            times: dict[str, dict[str, list[float]]] = {name: {"lab": [], "valet": []} for name in ("this", args.against)}
+            names = ("this", args.against)
+            times: dict[str, dict[str, list[float]]] = {name: {"lab": [], "valet": []} for name in names}
             for _ in range(args.rounds):
                 for name, tree in (("this", ROOT), (args.against, other)):
                     got = run(tree, args.steps)
