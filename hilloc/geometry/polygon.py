@@ -307,42 +307,15 @@ class ConvexPolygon:
         if not p or not q:
             return ConvexPolygon.empty()
         pe, qe = self._edge_list(), other._edge_list()
-        np_, nq = len(pe), len(qe)
-        if not np_ and not nq:
+        if not pe and not qe:
             return ConvexPolygon._wrap(_convex_hull(_outward_sum_corners(p[0], q[0], (0, 1, 2, 3))))
-        # Walk the sum's boundary from the sum of the leftmost vertices: each step takes the
-        # edge of least direction from P or Q (both when parallel). Vertex p_i + q_j is taken
-        # at the corners of its rounding box that face the quadrants of its outward normals
-        # (from the edge before to the edge after it); the exact vertex is in that box
-        # (TwoSum gives the sign of each coordinate's rounding).
-        i = j = 0
-        pi = pe[0][3] if np_ else p[0]
-        qj = qe[0][3] if nq else q[0]
-        last = pe[-1] if not nq or (np_ and _edge_order(qe[-1], pe[-1]) < 0) else qe[-1]
-        q_in = last[5]
+        # Vertex p_i + q_j is taken at the corners of its rounding box that face the quadrants
+        # of its outward normals (from the edge before to the edge after it); the exact
+        # vertex is in that box (TwoSum gives the sign of each coordinate's rounding).
         corners: list[Point] = []
         append = corners.append
         nextafter, inf = math.nextafter, math.inf
-        while i < np_ or j < nq:
-            if i < np_ and j < nq:
-                e, f = pe[i], qe[j]
-                if e[2] != f[2]:
-                    order = -1 if e[2] < f[2] else 1
-                else:
-                    # The turn from e to f, filtered as in ``predicates.cross_sign``.
-                    left, right = e[0] * f[1], e[1] * f[0]
-                    bound = _CROSS_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD
-                    if left - right > bound:
-                        order = -1
-                    elif left - right < -bound:
-                        order = 1
-                    else:
-                        order = -cross_sign(*e[3], *e[4], *f[3], *f[4])
-            else:
-                order = -1 if i < np_ else 1
-            q_out = pe[i][5] if order <= 0 else qe[j][5]
-            ux, uy = pi
-            wx, wy = qj
+        for (ux, uy), (wx, wy), q_in, q_out in _sum_boundary(p, pe, q, qe):
             sx, sy = ux + wx, uy + wy
             bx, by = sx - ux, sy - uy
             err_x = (ux - (sx - bx)) + (wx - bx)
@@ -361,13 +334,6 @@ class ConvexPolygon:
                 if quadrant == q_out:
                     break
                 quadrant = (quadrant + 1) % 4
-            if order <= 0:
-                pi = pe[i][4]
-                i += 1
-            if order >= 0:
-                qj = qe[j][4]
-                j += 1
-            q_in = q_out
         return ConvexPolygon._wrap(_convex_or_hull(corners))
 
     __add__ = minkowski
@@ -472,28 +438,33 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     if not o_pts or not t_pts:
         raise ValueError("bearing_range of an empty set")
     tol = _CLIP_REL_TOL * (origin_set._scale() + target_set._scale())
+    pairs = None
     if len(o_pts) * len(t_pts) > 64:
-        # Many pairs: the n + m vertices of the (outer) difference set are cheaper than n * m.
-        t_pts = target_set.minkowski(-origin_set).points
-        o_pts = ((0.0, 0.0),)
+        # Many pairs: the vertices t_i - o_j of the difference set T (+) (-O), n + m of them,
+        # found by the sum's boundary walk, are cheaper than all n * m.
+        minus_origin = -origin_set
+        te, oe = target_set._edge_list(), minus_origin._edge_list()
+        if te or oe:
+            pairs = [(t, (-m[0], -m[1])) for t, m, _, _ in _sum_boundary(t_pts, te, minus_origin.points, oe)]
+    if pairs is None:
+        pairs = [(t, o) for t in t_pts for o in o_pts]
     rx = ry = 0.0
     lo = hi = 0.0
     d2min = math.inf
     atan2 = math.atan2
-    for px, py in t_pts:
-        for qx, qy in o_pts:
-            dx, dy = px - qx, py - qy
-            if rx == 0.0 and ry == 0.0:
-                rx, ry = dx, dy  # the reference: the first difference (zero only if the sets meet)
-            # Angle of d relative to r, in (-pi, pi].
-            rel = atan2(rx * dy - ry * dx, rx * dx + ry * dy)
-            if rel < lo:
-                lo = rel
-            elif rel > hi:
-                hi = rel
-            d2 = dx * dx + dy * dy
-            if d2 < d2min:
-                d2min = d2
+    for (px, py), (qx, qy) in pairs:
+        dx, dy = px - qx, py - qy
+        if rx == 0.0 and ry == 0.0:
+            rx, ry = dx, dy  # the reference: the first difference (zero only if the sets meet)
+        # Angle of d relative to r, in (-pi, pi].
+        rel = atan2(rx * dy - ry * dx, rx * dx + ry * dy)
+        if rel < lo:
+            lo = rel
+        elif rel > hi:
+            hi = rel
+        d2 = dx * dx + dy * dy
+        if d2 < d2min:
+            d2min = d2
     dmin = math.sqrt(d2min)
     if dmin <= 16 * tol or hi - lo >= math.pi - 1e-9:
         return FULL_CIRCLE
@@ -707,6 +678,50 @@ def _thicken(pts: Sequence[Point]) -> ConvexPolygon:
         x0, x1, y0, y1 = _down(x - g), _up(x + g), _down(y - g), _up(y + g)
         corners.extend(((x0, y0), (x1, y0), (x1, y1), (x0, y1)))
     return ConvexPolygon._wrap(_convex_hull(corners))
+
+
+def _sum_boundary(
+    p: tuple[Point, ...], pe: list[tuple], q: tuple[Point, ...], qe: list[tuple]
+) -> list[tuple[Point, Point, int, int]]:
+    """The vertices p_i + q_j of P (+) Q as (p_i, q_j, quadrant in, quadrant out), CCW from
+    the sum of the leftmost vertices: each step takes the edge of least direction from P or
+    Q (both when parallel; the order decided exactly), and a vertex carries the quadrants of
+    the outward normals of the edges before and after it. ``pe``, ``qe``: the polygons'
+    ``_edge_list``s, not both empty."""
+    np_, nq = len(pe), len(qe)
+    i = j = 0
+    pi = pe[0][3] if np_ else p[0]
+    qj = qe[0][3] if nq else q[0]
+    last = pe[-1] if not nq or (np_ and _edge_order(qe[-1], pe[-1]) < 0) else qe[-1]
+    q_in = last[5]
+    out = []
+    while i < np_ or j < nq:
+        if i < np_ and j < nq:
+            e, f = pe[i], qe[j]
+            if e[2] != f[2]:
+                order = -1 if e[2] < f[2] else 1
+            else:
+                # The turn from e to f, filtered as in ``predicates.cross_sign``.
+                left, right = e[0] * f[1], e[1] * f[0]
+                bound = _CROSS_FILTER * (abs(left) + abs(right)) + _UNDERFLOW_GUARD
+                if left - right > bound:
+                    order = -1
+                elif left - right < -bound:
+                    order = 1
+                else:
+                    order = -cross_sign(*e[3], *e[4], *f[3], *f[4])
+        else:
+            order = -1 if i < np_ else 1
+        q_out = pe[i][5] if order <= 0 else qe[j][5]
+        out.append((pi, qj, q_in, q_out))
+        if order <= 0:
+            pi = pe[i][4]
+            i += 1
+        if order >= 0:
+            qj = qe[j][4]
+            j += 1
+        q_in = q_out
+    return out
 
 
 def _edge_order(e: tuple, f: tuple) -> int:
