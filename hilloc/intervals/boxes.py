@@ -31,12 +31,24 @@ _ABS = 2.0**-1022
 
 def down(x: np.ndarray) -> np.ndarray:
     """A float <= the real that x approximates to within half an ulp (fmin keeps +-inf as they are)."""
-    return np.fmin(x, x - (np.abs(x) * _REL + _ABS))
+    x = np.asarray(x, dtype=float)
+    t = np.abs(x, out=np.empty_like(x))
+    t *= _REL
+    t += _ABS
+    with np.errstate(invalid="ignore"):
+        np.subtract(x, t, out=t)
+    return np.fmin(x, t, out=t)
 
 
 def up(x: np.ndarray) -> np.ndarray:
     """A float >= the real that x approximates to within half an ulp."""
-    return np.fmax(x, x + (np.abs(x) * _REL + _ABS))
+    x = np.asarray(x, dtype=float)
+    t = np.abs(x, out=np.empty_like(x))
+    t *= _REL
+    t += _ABS
+    with np.errstate(invalid="ignore"):
+        np.add(x, t, out=t)
+    return np.fmax(x, t, out=t)
 
 
 @dataclass(frozen=True, slots=True)

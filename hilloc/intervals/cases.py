@@ -7,15 +7,18 @@ leaves the rectangle (``ROBOT_HALF_LENGTH_M``, ``ROBOT_HALF_WIDTH_M``).
 
 Room (Fig. 7 like, inside the search square [-12, 12]^2): an upper hall [-10, 10] x [-3, 10]
 with one 1 m square pillar centred at (-5, 5), and below it, behind a 0.2 m partition pierced by
-a 1 m door at x in [-0.5, 0.5], a trapezoidal bay (bottom wall x in [-10, 10] at y = -10, top
-x in [-7, 7] at y = -3.2). The bay and the door are symmetric about x = 0 and the hall is not
-(the pillar), so a robot in the bay has a mirror twin the sonars cannot tell apart (the paper's
-case 2 "local symmetries"), while a robot in the hall is unique (case 1).
+a 1 m door at x in [-0.5, 0.5], a bay [-7, 7] x [-10, -3.2] whose bottom wall has a 1 m x 0.2 m
+recess opposite the door. The bay is symmetric under the half-turn about its centre (0, -6.6)
+(the door's edges and the recess's look alike to a sonar: no cone from the bay sees through the
+door), and a half-turn keeps each sonar's index, so a robot in the bay has a twin the data cannot
+tell apart: the paper's case 2 "local symmetries". The hall is not symmetric (the pillar), so a
+robot there is found once (case 1).
 
 Measurements are the remoteness r_i of eq. (10) at the true configuration (as the paper built
 Fig. 8), computed in 50-digit arithmetic and so exact to far below alpha; [d_i] = d_i [1 -+ alpha].
-Case 3 measures in the true room of Fig. 13 (pillar moved to (-3.5, 6.5), a second pillar at
-(2, 6)) with two ranges doubled, and localizes with the map of cases 1-2 and without in_room.
+Case 3 measures in the true room of Fig. 13 (pillar moved to (-5, 6), a second pillar at
+(3, 7): sonars 0, 6, 7 and 23 then see what the map cannot explain) with the ranges of sonars 12
+and 17 doubled, 6 outliers in all as in the paper, and localizes with the map of cases 1-2 and without in_room.
 """
 
 from __future__ import annotations
@@ -40,7 +43,7 @@ EPS = 0.04
 DOMAIN_LO = np.array([-12.0, -12.0, 0.0])
 DOMAIN_HI = np.array([12.0, 12.0, math.nextafter(2 * math.pi, math.inf)])
 HEADING_PERIOD = {2: 2 * math.pi}
-DOUBLED_SONARS = (4, 15)
+DOUBLED_SONARS = (12, 17)
 
 
 def square(cx: float, cy: float, side: float = 1.0) -> list[tuple[float, float]]:
@@ -50,11 +53,12 @@ def square(cx: float, cy: float, side: float = 1.0) -> list[tuple[float, float]]
 
 
 HALL_AND_BAY = [
-    (-10.0, -10.0), (10.0, -10.0), (7.0, -3.2), (0.5, -3.2), (0.5, -3.0), (10.0, -3.0), (10.0, 10.0),
-    (-10.0, 10.0), (-10.0, -3.0), (-0.5, -3.0), (-0.5, -3.2), (-7.0, -3.2),
+    (-7.0, -10.0), (-0.5, -10.0), (-0.5, -10.2), (0.5, -10.2), (0.5, -10.0), (7.0, -10.0), (7.0, -3.2),
+    (0.5, -3.2), (0.5, -3.0), (10.0, -3.0), (10.0, 10.0), (-10.0, 10.0), (-10.0, -3.0), (-0.5, -3.0),
+    (-0.5, -3.2), (-7.0, -3.2),
 ]  # fmt: skip
 PAPER_MAP = RoomMap.from_loops([HALL_AND_BAY, square(-5.0, 5.0)])
-CASE3_ROOM = RoomMap.from_loops([HALL_AND_BAY, square(-3.5, 6.5), square(2.0, 6.0)])
+CASE3_ROOM = RoomMap.from_loops([HALL_AND_BAY, square(-5.0, 6.0), square(3.0, 7.0)])
 
 
 def sonar_ring(n: int = SONARS, half_aperture: float = HALF_APERTURE_RAD) -> SensorRing:

@@ -145,16 +145,33 @@ class _Strengthen(InclusionTest):
 
 
 class _Reduce(InclusionTest):
-    def __init__(self, inner: InclusionTest, q: int) -> None:
+    """q-relaxed AND of a family's components, evaluated group by group: a box is dropped from the
+    later groups as soon as more than q of its components are false (the batch counterpart of a
+    short-circuit AND). Groups interleave the components (0, g, 2g, ...), so each group sees the
+    whole family (for a sensor belt: all directions)."""
+
+    def __init__(self, inner: InclusionTest, q: int, groups: int = 4) -> None:
         if q < 0:
             raise ValueError(f"q must be >= 0, got {q}")
         self.inner, self.q, self.width = inner, q, 1
+        self.groups = max(1, min(groups, inner.width))
 
     def leaves(self) -> list[Leaf]:
         return self.inner.leaves()
 
     def evaluate_in(self, ctx: Context, want: np.ndarray) -> np.ndarray:
-        values = self.inner.evaluate_in(ctx, _fit(want, self.inner.width))
+        k = self.inner.width
+        alive = want[:, 0].copy()
+        values = np.full((len(want), k), b.UNKNOWN)
+        for g in range(self.groups):
+            cols = np.zeros(k, dtype=bool)
+            cols[g :: self.groups] = True
+            group_want = alive[:, None] & cols[None, :]
+            v = self.inner.evaluate_in(ctx, group_want)
+            values[:, cols] = v[:, cols]
+            alive &= np.count_nonzero(values == b.FALSE, axis=1) <= self.q
+            if not alive.any():
+                break
         return b.qrelaxed_and(values, self.q, axis=1)[:, None]
 
 
