@@ -158,6 +158,32 @@ def _valet(args: argparse.Namespace) -> int:
     return 0 if all(s.set_method.body_contained and s.set_method.heading_contained for s in steps) else 1
 
 
+def _sivia(args: argparse.Namespace) -> int:
+    from hilloc.intervals.run import run_case
+
+    return run_case(args.case, args.eps, args.q, args.json, args.rrd, out=sys.stdout)
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hilloc",
@@ -257,6 +283,20 @@ def build_parser() -> argparse.ArgumentParser:
     valet.add_argument("--particles", type=_positive_int, default=100, help="FastSLAM particles (default: 100)")
     valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
     valet.set_defaults(handler=_valet)
+
+    sivia = commands.add_parser(
+        "sivia",
+        help="Kieffer et al. 2000 test cases: guaranteed global localization by masked SIVIA",
+        description="Solve one of the paper's test cases (Sec. 6.1-6.3) over [-12, 12]^2 x [0, 2 pi] with 24 "
+        "sonars and print the outer approximation (boxes, volume, connected components, whether it holds the "
+        "truth). Case 3 without --q increases q from 0 until the set is nonempty (OMNE).",
+    )
+    sivia.add_argument("--case", type=int, choices=(1, 2, 3), required=True)
+    sivia.add_argument("--eps", type=_positive_float, default=0.04, help="bisection precision (default: 0.04)")
+    sivia.add_argument("--q", type=_count, default=None, help="outliers tolerated (default: 0; case 3: increase)")
+    sivia.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
+    sivia.add_argument("--rrd", default=None, metavar="FILE", help="also record room, cones and boxes for Rerun")
+    sivia.set_defaults(handler=_sivia)
     return parser
 
 
