@@ -176,29 +176,68 @@ def _offset_points(lo: np.ndarray, hi: np.ndarray, rows: np.ndarray, radius: np.
 
 
 def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArray, half_aperture: np.ndarray,
-                     room: RoomMap) -> IntervalArray:  # fmt: skip
+                     room: RoomMap, within: np.ndarray | None = None) -> IntervalArray:  # fmt: skip
     """Table B.1 with Kearfott's chi, min over the map (eq. 10), for P sensor boxes (arrays (P,)).
 
     ``heading`` encloses theta + theta~_i; the cone edges are heading -+ half_aperture (eq. 3).
     Returns an interval per sensor box that contains r_i(p) for every p of the box.
+
+    With ``within`` (P,), segments whose distance from the sensor box surely exceeds ``within``
+    are skipped (they can only raise r_i above ``within``). The result then still contains r_i
+    wherever r_i <= within, and lies above ``within`` wherever it misses r_i: exactly what
+    dat_i needs with within = the upper bound of [d_i], for the same decisions at less work.
     """
-    col = (slice(None), None)
-    sx, sy = sx[col], sy[col]
     u1a = heading - half_aperture
     u2a = heading + half_aperture
-    u1x, u1y = u1a.cos()[col], u1a.sin()[col]
-    u2x, u2y = u2a.cos()[col], u2a.sin()[col]
-    abx, aby = room.ab_x, room.ab_y
-    sax, say = IntervalArray.point(room.ax[None, :]) - sx, IntervalArray.point(room.ay[None, :]) - sy
-    sbx, sby = IntervalArray.point(room.bx[None, :]) - sx, IntervalArray.point(room.by[None, :]) - sy
+    cones = (sx, sy, u1a.cos(), u1a.sin(), u2a.cos(), u2a.sin())
+    seg = (room.ax, room.ay, room.bx, room.by, _row(room.ab_x), _row(room.ab_y), _row(room.ab_norm))
+    if within is None:
+        col = (slice(None), None)
+        r_lo, r_hi = _segment_remoteness(*(c[col] for c in cones), *(_row_broadcast(v) for v in seg))
+        return IntervalArray(r_lo.min(axis=1), r_hi.min(axis=1))
+    xmin, xmax = np.minimum(room.ax, room.bx), np.maximum(room.ax, room.bx)
+    ymin, ymax = np.minimum(room.ay, room.by), np.maximum(room.ay, room.by)
+    gap_x = np.maximum(0.0, np.maximum(xmin[None, :] - sx.hi[:, None], sx.lo[:, None] - xmax[None, :]))
+    gap_y = np.maximum(0.0, np.maximum(ymin[None, :] - sy.hi[:, None], sy.lo[:, None] - ymax[None, :]))
+    # A lower bound of the distance: the gaps are exact differences up to rounding, so keep a margin.
+    near = gap_x * gap_x + gap_y * gap_y <= (within[:, None] * (1 + 1e-9) + 1e-9) ** 2
+    pair, segment = np.nonzero(near)
+    out_lo, out_hi = np.full(len(sx.lo), np.inf), np.full(len(sx.lo), np.inf)
+    if len(pair):
+        r_lo, r_hi = _segment_remoteness(*(c[pair] for c in cones), *(_take(v, segment) for v in seg))
+        starts = np.flatnonzero(np.r_[True, pair[1:] != pair[:-1]])
+        out_lo[pair[starts]] = np.minimum.reduceat(r_lo, starts)
+        out_hi[pair[starts]] = np.minimum.reduceat(r_hi, starts)
+    return IntervalArray(out_lo, out_hi)
+
+
+def _row(v):
+    return v if isinstance(v, IntervalArray) else np.asarray(v)
+
+
+def _row_broadcast(v):
+    if isinstance(v, IntervalArray):
+        return IntervalArray(np.reshape(v.lo, (1, -1)), np.reshape(v.hi, (1, -1)))
+    return np.reshape(v, (1, -1))
+
+
+def _take(v, index: np.ndarray):
+    if isinstance(v, IntervalArray):
+        return IntervalArray(np.reshape(v.lo, -1)[index], np.reshape(v.hi, -1)[index])
+    return np.reshape(v, -1)[index]
+
+
+def _segment_remoteness(sx, sy, u1x, u1y, u2x, u2y, ax, ay, bx, by, abx, aby, ab_norm):
+    """Table B.1 for each (cone, segment) of broadcast arrays; returns (lo, hi) of r_ij."""
+    sax, say = IntervalArray.point(ax) - sx, IntervalArray.point(ay) - sy
+    sbx, sby = IntervalArray.point(bx) - sx, IntervalArray.point(by) - sy
     det_ab_as = _times(sax, aby) - _times(say, abx)  # det(ab, as) = -det(ab, sa)
     # r_h: the foot of the perpendicular, eq. (6) and (A.1).
     t_h = b.logical_and(
         b.logical_and(_dot(abx, aby, sax, say).nonpositive(), _dot(abx, aby, sbx, sby).positive()),
         b.logical_and(_dot(abx, aby, u1x, u1y).nonpositive(), _dot(abx, aby, u2x, u2y).positive()),
     )
-    d_line = _divide_nonneg(IntervalArray(np.maximum(det_ab_as.lo, 0.0), np.maximum(det_ab_as.hi, 0.0)),
-                            room.ab_norm)  # fmt: skip
+    d_line = _divide_nonneg(IntervalArray(np.maximum(det_ab_as.lo, 0.0), np.maximum(det_ab_as.hi, 0.0)), ab_norm)
     r_lo, r_hi = _chi_inf(t_h, d_line)
     # The four cone-edge / segment-end determinants serve eq. (7) and (8) both.
     d1a, d2a = _det_ia(u1x, u1y, sax, say), _det_ia(u2x, u2y, sax, say)
@@ -215,9 +254,7 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
         den = (_times(uy, abx) - _times(ux, aby)).abs()
         lo_u, hi_u = _chi_inf(t_u, _divide_nonneg(num, den))
         r_lo, r_hi = np.minimum(r_lo, lo_u), np.minimum(r_hi, hi_u)
-    on_face = det_ab_as.positive()
-    r_lo, r_hi = _chi_inf(on_face, IntervalArray(r_lo, r_hi))
-    return IntervalArray(r_lo.min(axis=1), r_hi.min(axis=1))
+    return _chi_inf(det_ab_as.positive(), IntervalArray(r_lo, r_hi))
 
 
 def _chi_inf(t: np.ndarray, y: IntervalArray) -> tuple[np.ndarray, np.ndarray]:
@@ -248,16 +285,22 @@ def _divide_nonneg(num: IntervalArray, den: IntervalArray) -> IntervalArray:
 
 def in_room_boxes(px: IntervalArray, py: IntervalArray, room: RoomMap) -> np.ndarray:
     """Eq. (20): for point boxes [m] (arrays (M,)), 1 if [m] meets no segment and its centre is in
-    the interior, 0 if it meets none and its centre is outside, [0, 1] otherwise."""
-    col = (slice(None), None)
-    mx, my = px[col], py[col]
-    ax, ay, bx, by = (v[None, :] for v in (room.ax, room.ay, room.bx, room.by))
-    abx, aby = IntervalArray.point(bx) - ax, IntervalArray.point(by) - ay
-    side = abx * (my - ay) - aby * (mx - ax)
-    line_meets = (side.lo <= 0) & (side.hi >= 0)
-    bbox_meets = ((mx.lo <= np.maximum(ax, bx)) & (mx.hi >= np.minimum(ax, bx))
-                  & (my.lo <= np.maximum(ay, by)) & (my.hi >= np.minimum(ay, by)))  # fmt: skip
-    meets_any = np.any(line_meets & bbox_meets, axis=1)
+    the interior, 0 if it meets none and its centre is outside, [0, 1] otherwise.
+
+    A segment can meet [m] only if their bounding boxes overlap and the segment's line meets [m]
+    (the outward-rounded side of the line changes sign over [m]); only those pairs are computed.
+    """
+    xmin, xmax = np.minimum(room.ax, room.bx), np.maximum(room.ax, room.bx)
+    ymin, ymax = np.minimum(room.ay, room.by), np.maximum(room.ay, room.by)
+    overlap = ((px.lo[:, None] <= xmax) & (px.hi[:, None] >= xmin)
+               & (py.lo[:, None] <= ymax) & (py.hi[:, None] >= ymin))  # fmt: skip
+    box, seg = np.nonzero(overlap)
+    meets_any = np.zeros(len(px.lo), dtype=bool)
+    if len(box):
+        abx = IntervalArray.point(room.bx[seg]) - room.ax[seg]
+        aby = IntervalArray.point(room.by[seg]) - room.ay[seg]
+        side = abx * (py[box] - room.ay[seg]) - aby * (px[box] - room.ax[seg])
+        meets_any[box[(side.lo <= 0) & (side.hi >= 0)]] = True
     inside, decided = winding_inside(0.5 * (px.lo + px.hi), 0.5 * (py.lo + py.hi), room)
     undecided = meets_any | ~decided
     return np.where(undecided, b.UNKNOWN, np.where(inside, b.TRUE, b.FALSE)).astype(np.uint8)
@@ -270,18 +313,19 @@ def winding_inside(cx: np.ndarray, cy: np.ndarray, room: RoomMap) -> tuple[np.nd
     decide makes the point undecided (never happens for centres of boxes that meet no segment,
     except within rounding of a segment's line).
     """
-    col = (slice(None), None)
-    cx, cy = np.asarray(cx, dtype=float)[col], np.asarray(cy, dtype=float)[col]
-    ax, ay, bx, by = (v[None, :] for v in (room.ax, room.ay, room.bx, room.by))
-    upward = (ay <= cy) & (by > cy)
-    downward = (by <= cy) & (ay > cy)
-    side = (IntervalArray.point(bx) - ax) * (IntervalArray.point(cy) - ay) - \
-        (IntervalArray.point(by) - ay) * (IntervalArray.point(cx) - ax)
+    cx, cy = np.asarray(cx, dtype=float), np.asarray(cy, dtype=float)
+    upward = (room.ay[None, :] <= cy[:, None]) & (room.by[None, :] > cy[:, None])
+    downward = (room.by[None, :] <= cy[:, None]) & (room.ay[None, :] > cy[:, None])
+    point, seg = np.nonzero(upward | downward)
+    abx = IntervalArray.point(room.bx[seg]) - room.ax[seg]
+    aby = IntervalArray.point(room.by[seg]) - room.ay[seg]
+    side = abx * (IntervalArray.point(cy[point]) - room.ay[seg]) - aby * (IntervalArray.point(cx[point]) - room.ax[seg])
     left, right = side.lo > 0, side.hi < 0
-    crosses = upward | downward
-    decided = ~np.any(crosses & ~left & ~right, axis=1)
-    winding = np.sum(upward & left, axis=1) - np.sum(downward & right, axis=1)
-    return winding == 1, decided
+    up = upward[point, seg]
+    votes = np.where(up & left, 1, 0) - np.where(~up & right, 1, 0)
+    winding = np.bincount(point, weights=votes, minlength=len(cx))
+    undecided = np.bincount(point, weights=~left & ~right, minlength=len(cx)) > 0
+    return winding == 1, ~undecided
 
 
 # ---------------------------------------------------------------- the tests as leaves
@@ -315,8 +359,8 @@ class DataAssociation(Leaf):
     def evaluate(self, lo: np.ndarray, hi: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         sx, sy = _offset_points(lo, hi, rows, self.radius[cols], self.angle[cols])
         heading = IntervalArray(lo[rows, THETA], hi[rows, THETA]) + self.ring.heading[cols]
-        r = remoteness_boxes(sx, sy, heading, self.ring.half_aperture[cols], self.room)
         d_lo, d_hi = self.lower[cols], self.upper[cols]
+        r = remoteness_boxes(sx, sy, heading, self.ring.half_aperture[cols], self.room, within=d_hi)
         return b.from_bounds((r.lo >= d_lo) & (r.hi <= d_hi), (r.hi >= d_lo) & (r.lo <= d_hi))
 
 
