@@ -76,12 +76,14 @@ def pave(
     masked: bool = True,
     merge: bool = True,
     chunk: int = 16384,
+    bisect_scale: np.ndarray | None = None,
 ) -> Paving:
     """MASKSIVIA (Table 3) over the box [domain_lo, domain_hi] to precision ``eps``.
 
     ``test`` must have width 1. ``masked=False`` re-evaluates every elementary test on every box
     (plain SIVIA, for Table 4's comparison). Boxes narrower than eps in every dimension are not
-    bisected further (CLASSIFY's w([p]) < eps).
+    bisected further (CLASSIFY's w([p]) < eps). A box is bisected across its widest dimension,
+    widths multiplied by ``bisect_scale`` if given (e.g. to weigh radians against metres).
     """
     if test.width != 1:
         raise ValueError(f"pave needs a test of width 1, got {test.width}: reduce it with all_of or qrelaxed")
@@ -120,7 +122,7 @@ def pave(
         if np.any(split):
             if np.any(ids[split] >= 1 << _MAX_DEPTH):
                 raise ValueError(f"eps = {eps} needs more than {_MAX_DEPTH} bisections")
-            lo_l, hi_l, lo_r, hi_r = bisect(lo[split], hi[split])
+            lo_l, hi_l, lo_r, hi_r = bisect(lo[split], hi[split], bisect_scale)
             m = mask[split]
             stack.append((np.concatenate((lo_l, lo_r)), np.concatenate((hi_l, hi_r)), np.concatenate((m, m)),
                           np.concatenate((2 * ids[split], 2 * ids[split] + 1))))  # fmt: skip
