@@ -30,24 +30,22 @@ _ABS = 2.0**-1022
 
 
 def down(x: np.ndarray) -> np.ndarray:
-    """A float <= the real that x approximates to within half an ulp (fmin keeps +-inf as they are)."""
+    """A float <= the real that x approximates to within half an ulp (x < +inf; -inf stays)."""
     x = np.asarray(x, dtype=float)
     t = np.abs(x, out=np.empty_like(x))
     t *= _REL
     t += _ABS
-    with np.errstate(invalid="ignore"):
-        np.subtract(x, t, out=t)
+    np.subtract(x, t, out=t)
     return np.fmin(x, t, out=t)
 
 
 def up(x: np.ndarray) -> np.ndarray:
-    """A float >= the real that x approximates to within half an ulp."""
+    """A float >= the real that x approximates to within half an ulp (x > -inf; +inf stays)."""
     x = np.asarray(x, dtype=float)
     t = np.abs(x, out=np.empty_like(x))
     t *= _REL
     t += _ABS
-    with np.errstate(invalid="ignore"):
-        np.add(x, t, out=t)
+    np.add(x, t, out=t)
     return np.fmax(x, t, out=t)
 
 

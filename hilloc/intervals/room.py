@@ -278,7 +278,7 @@ def _det_ia(ux: IntervalArray, uy: IntervalArray, vx: IntervalArray, vy: Interva
 def _divide_nonneg(num: IntervalArray, den: IntervalArray) -> IntervalArray:
     """num / den for num >= 0 and den >= 0 (den.lo == 0 gives an infinite upper end)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        lo = num.lo / den.hi
+        lo = np.where(den.hi > 0, num.lo / den.hi, 0.0)
         hi = np.where(den.lo > 0, num.hi / den.lo, np.inf)
     return IntervalArray(np.maximum(0.0, down(lo)), up(hi))
 
