@@ -164,6 +164,12 @@ def _sivia(args: argparse.Namespace) -> int:
     return run_case(args.case, args.eps, args.q, args.json, args.rrd, out=sys.stdout)
 
 
+def _locate(args: argparse.Namespace) -> int:
+    from hilloc.intervals.locate_run import run_locate
+
+    return run_locate(args.map, args.q, args.sim, args.truth, args.rays, args.eps, args.json, out=sys.stdout)
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -297,6 +303,21 @@ def build_parser() -> argparse.ArgumentParser:
     sivia.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     sivia.add_argument("--rrd", default=None, metavar="FILE", help="also record room, cones and boxes for Rerun")
     sivia.set_defaults(handler=_sivia)
+
+    locate = commands.add_parser(
+        "locate",
+        help="guaranteed robot pose from one scan of an onboard lidar in a known room (q-relaxed)",
+        description="Find every pose (x, y, theta) in the room consistent with all but q beams of one lidar "
+        "scan (people and chair legs are the outliers). Without --q, q grows from 0 until the set is nonempty.",
+    )
+    locate.add_argument("--map", default="hardware/lab-room.toml", help="room map (default: hardware/lab-room.toml)")
+    locate.add_argument("--q", type=_count, default=None, help="beams that may be outliers (default: increase)")
+    locate.add_argument("--sim", action="store_true", help="emulate the onboard lidar in the mapped room")
+    locate.add_argument("--truth", default="0.8,-1.2,30", metavar="X,Y,DEG", help="with --sim: the robot's pose")
+    locate.add_argument("--rays", type=_positive_int, default=36, help="beams used from the scan (default: 36)")
+    locate.add_argument("--eps", type=_positive_float, default=0.05, help="bisection precision (default: 0.05)")
+    locate.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
+    locate.set_defaults(handler=_locate)
     return parser
 
 
