@@ -7,6 +7,8 @@ Prints, in one run:
 - case 1 (Table 4): time of each combination of tests, with and without masks;
 - case 2: time and connected components;
 - case 3 (Table 5): per q, boxes, volume, bounding box, time and cumulated time;
+- the lab tracker: the q-relaxed polygon update against the plain one (time, area, containment,
+  with and without a lidar fooled by a chair leg) and the global restart's time and area;
 - the landmark problem (pose in [-12, 12]^2 x [0, 2 pi] from 6 landmarks seen in the robot frame
   to +-0.05 m, eps = 0.04, q = 0, and q = 2 with 2 gross outliers): hilloc's paver (test +
   forward-backward contractor) and codac's ``pave`` with ``SepInverse`` separators (``&`` / ``SepQInter``),
@@ -137,6 +139,53 @@ def landmarks(repeats: int) -> None:
         print("(codac not installed: pip install -e '.[bench]' for the side-by-side rows)")
 
 
+def lab_tracker(samples: int) -> None:
+    """The q-relaxed polygon update against the plain one, and the global restart, on the lab's 3 lidars."""
+    from hilloc.estimators.global_init import global_marker_set
+    from hilloc.estimators.qrelaxed import qrelaxed_intersection, sensor_constraint
+    from hilloc.estimators.types import SensorModel
+    from hilloc.geometry import ConvexPolygon
+    from hilloc.simulation import lab
+    from hilloc.simulation.world import detect
+
+    rng = np.random.default_rng(0)
+    sensors = lab.sensor_states()
+    model = SensorModel(lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M)
+    rows = {name: {"t": [], "area": [], "in": []} for name in ("plain", "q=1", "plain, fooled", "q=1, fooled")}
+    restart = {"t": [], "area": [], "in": []}
+    x0, y0, x1, y1 = lab.DRIVE_REGION
+    for _ in range(samples):
+        marker = (rng.uniform(x0, x1), rng.uniform(y0, y1))
+        prior = ConvexPolygon.box(marker[0] - 0.2, marker[1] - 0.15, marker[0] + 0.25, marker[1] + 0.2)
+        dets = [detect(p, marker, lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng) for p in lab.LIDAR_POSES]
+        fooled = list(dets)
+        leg = (marker[0] + rng.uniform(0.4, 1.0), marker[1] - rng.uniform(0.4, 1.0))
+        fooled[2] = detect(lab.LIDAR_POSES[2], leg, 0.0, 0.0, rng)  # lidar 3 sees a leg, the bar is occluded
+        for suffix, data in (("", dets), (", fooled", fooled)):
+            constraints = [sensor_constraint(s, model, [d]) for s, d in zip(sensors, data, strict=True)]
+            for name, q in (("plain", 0), ("q=1", 1)):
+                t0 = time.perf_counter()
+                out = qrelaxed_intersection(prior, constraints, q)
+                rows[name + suffix]["t"].append(time.perf_counter() - t0)
+                rows[name + suffix]["area"].append(out.area)
+                rows[name + suffix]["in"].append(out.contains(marker))
+        t0 = time.perf_counter()
+        hull = global_marker_set(sensors, [model] * 3, {i: [d] for i, d in enumerate(fooled)}, lab.field(), q=1)
+        restart["t"].append(time.perf_counter() - t0)
+        restart["area"].append(hull.area)
+        restart["in"].append(hull.contains(marker))
+    print(f"\nLab tracker, {samples} random marker positions, 3 lidars (lab bounds), prior 0.45 m x 0.35 m box")
+    print(f"{'update':<16} {'median ms':>10} {'p99 ms':>7} {'median area m^2':>16} {'truth in':>9}")
+    for name, r in rows.items():
+        print(f"{name:<16} {1e3 * np.median(r['t']):>10.3f} {1e3 * np.percentile(r['t'], 99):>7.3f} "
+              f"{np.median(r['area']):>16.5f} {np.mean(r['in']):>9.1%}")  # fmt: skip
+    ratio = np.median(np.array(rows["q=1"]["area"]) / np.maximum(np.array(rows["plain"]["area"]), 1e-12))
+    print(f"tightness: median area(q=1) / area(plain) = {ratio:.2f} (no outlier)")
+    print(f"global restart (q=1, one lidar fooled, whole field, eps 0.02 m): median {1e3 * np.median(restart['t']):.1f}"
+          f" ms, p99 {1e3 * np.percentile(restart['t'], 99):.1f} ms, median area {np.median(restart['area']):.4f} m^2 "
+          f"(field {lab.field().area:.1f} m^2), truth in {np.mean(restart['in']):.1%}")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -148,6 +197,7 @@ def main() -> None:
         case_2(args.repeats)
         table_5(args.q_max)
     landmarks(max(args.repeats, 20))
+    lab_tracker(100)
 
 
 if __name__ == "__main__":
