@@ -5,7 +5,7 @@ import math
 
 import mpmath
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from hilloc.intervals import boolean as b
@@ -109,3 +109,21 @@ def test_map_loops_are_validated():
         assert "at least 3 vertices" in str(e)
     else:
         raise AssertionError("a two-vertex loop was accepted")
+
+
+@settings(max_examples=60)
+@given(box_and_point(), st.floats(0.5, 1.5), st.floats(0.005, 0.1))
+def test_dat_decisions_agree_with_the_exact_remoteness(data, scale, alpha):
+    """dat_i (with the far-segment cut) says 1 only if the exact r_i is in [d_i], 0 only if it is not."""
+    lo, hi, p = data
+    exact = mp_ranges(PAPER_MAP, p)
+    assume(all(mpmath.isfinite(r) for r in exact))  # a sensor outside the room may see no face
+    d = np.array([float(r) * scale for r in exact])
+    ranges = RangeData(d, np.full(RING.size, alpha))
+    values = DataAssociation(PAPER_MAP, RING, ranges)(lo[None], hi[None])[0]
+    for i, r in enumerate(exact):
+        holds = mpmath.mpf(float(ranges.lower[i])) <= r <= mpmath.mpf(float(ranges.upper[i]))
+        if values[i] == b.TRUE:
+            assert holds, (i, r)
+        if values[i] == b.FALSE:
+            assert not holds, (i, r)

@@ -338,6 +338,17 @@ class RangeData:
     distance_m: np.ndarray
     relative_accuracy: np.ndarray
 
+    def __post_init__(self) -> None:
+        d, a = np.asarray(self.distance_m, dtype=float), np.asarray(self.relative_accuracy, dtype=float)
+        if d.shape != a.shape:
+            raise ValueError(f"RangeData: {d.shape[0]} distances but {a.shape[0]} accuracies")
+        bad = np.flatnonzero(~(np.isfinite(d) & (d >= 0)))
+        if len(bad):
+            raise ValueError(f"RangeData: distance_m[{bad[0]}] must be a finite distance >= 0, got {d[bad[0]]}")
+        bad = np.flatnonzero(~((a >= 0) & (a < 1)))
+        if len(bad):
+            raise ValueError(f"RangeData: relative_accuracy[{bad[0]}] must be in [0, 1), got {a[bad[0]]}")
+
     @property
     def lower(self) -> np.ndarray:
         return down(self.distance_m * (1.0 - self.relative_accuracy))
