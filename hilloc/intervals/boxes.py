@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_INF = np.inf
 #: Absolute widening of sin/cos results: 9 ulps of 1.0, above numpy's documented 4-ulp error.
 TRIG_SLACK = 2e-15
 TWO_PI = 2.0 * math.pi
@@ -60,11 +59,6 @@ class IntervalArray:
     def point(cls, x) -> IntervalArray:
         x = np.asarray(x, dtype=float)
         return cls(x, x)
-
-    @classmethod
-    def exact(cls, value: float) -> IntervalArray:
-        """An interval enclosing a real constant given as a float that may be rounded (e.g. pi)."""
-        return cls(down(np.float64(value)), up(np.float64(value)))
 
     def __add__(self, other: IntervalArray | float | np.ndarray) -> IntervalArray:
         o = _as_ia(other)
@@ -120,9 +114,6 @@ class IntervalArray:
     def sin(self) -> IntervalArray:
         return _periodic_range(np.sin, self, phase=math.pi / 2)
 
-    def hull(self, other: IntervalArray) -> IntervalArray:
-        return IntervalArray(np.minimum(self.lo, other.lo), np.maximum(self.hi, other.hi))
-
     def __getitem__(self, index) -> IntervalArray:
         return IntervalArray(np.broadcast_to(self.lo, self.shape)[index], np.broadcast_to(self.hi, self.shape)[index])
 
@@ -169,11 +160,6 @@ def _periodic_range(func, x: IntervalArray, phase: float) -> IntervalArray:
     hi = np.where(has_max | wide, 1.0, np.minimum(1.0, hi + TRIG_SLACK))
     lo = np.where(has_min | wide, -1.0, np.maximum(-1.0, lo - TRIG_SLACK))
     return IntervalArray(lo, hi)
-
-
-def widths(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Box widths per dimension."""
-    return hi - lo
 
 
 def bisect(lo: np.ndarray, hi: np.ndarray, scale: np.ndarray | None = None):

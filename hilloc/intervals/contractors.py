@@ -39,18 +39,17 @@ def _on_nonempty(part: Contractor, lo: np.ndarray, hi: np.ndarray) -> tuple[np.n
 
 
 class _Sequence(Contractor):
-    """Intersection of the constraints: apply each contractor in turn (``rounds`` times)."""
+    """Intersection of the constraints: apply each contractor in turn."""
 
-    def __init__(self, parts: Sequence[Contractor], rounds: int = 1) -> None:
-        self.parts, self.rounds = list(parts), rounds
+    def __init__(self, parts: Sequence[Contractor]) -> None:
+        self.parts = list(parts)
 
     def __and__(self, other: Contractor) -> Contractor:
-        return _Sequence([*self.parts, other], self.rounds)
+        return _Sequence([*self.parts, other])
 
     def contract(self, lo, hi):
-        for _ in range(self.rounds):
-            for part in self.parts:
-                lo, hi = _on_nonempty(part, lo, hi)
+        for part in self.parts:
+            lo, hi = _on_nonempty(part, lo, hi)
         return lo, hi
 
 
@@ -98,10 +97,7 @@ class _QInter(Contractor):
         return np.maximum(lo, new_lo), np.minimum(hi, new_hi)
 
 
-def fixpoint(parts: Sequence[Contractor], rounds: int) -> Contractor:
-    """Apply the contractors in turn, ``rounds`` times (a bounded propagation loop)."""
-    return _Sequence(parts, rounds)
-
-
 def qinter(parts: Sequence[Contractor], q: int) -> Contractor:
+    """The q-relaxed intersection of contractors (points kept by all but at most q of them)."""
     return _QInter(parts, q)
+
