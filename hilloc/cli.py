@@ -167,7 +167,8 @@ def _sivia(args: argparse.Namespace) -> int:
 def _locate(args: argparse.Namespace) -> int:
     from hilloc.intervals.locate_run import run_locate
 
-    return run_locate(args.map, args.q, args.sim, args.truth, args.rays, args.eps, args.json, out=sys.stdout)
+    return run_locate(args.map, args.q, args.sim, args.truth, args.rays, args.eps, args.json, out=sys.stdout,
+                      log=args.log, lidar_id=args.lidar, scan_index=args.scan, body=args.body)  # fmt: skip
 
 
 def _positive_float(text: str) -> float:
@@ -313,6 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
     locate.add_argument("--map", default="hardware/lab-room.toml", help="room map (default: hardware/lab-room.toml)")
     locate.add_argument("--q", type=_count, default=None, help="beams that may be outliers (default: increase)")
     locate.add_argument("--sim", action="store_true", help="emulate the onboard lidar in the mapped room")
+    locate.add_argument("--log", default=None, metavar="FILE", help="take the scan from a raw log (.mcap) instead")
+    locate.add_argument("--lidar", default="onboard", help="with --log: the onboard lidar's id (default: onboard)")
+    locate.add_argument("--scan", type=_count, default=0, help="with --log: which of its scans (default: 0)")
+    locate.add_argument("--body", default="robot", help="with --log: the OptiTrack body giving the truth")
     locate.add_argument("--truth", default="0.8,-1.2,30", metavar="X,Y,DEG", help="with --sim: the robot's pose")
     locate.add_argument("--rays", type=_positive_int, default=36, help="beams used from the scan (default: 36)")
     locate.add_argument("--eps", type=_positive_float, default=0.05, help="bisection precision (default: 0.05)")

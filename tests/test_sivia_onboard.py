@@ -63,3 +63,26 @@ def test_locate_through_the_emulator_reader_and_codec(tmp_path, capsys):
     assert code == 0 and data["truth_inside"] is True and 1 <= data["components"] <= 2
     assert data["clutter_beams"] <= 4 and data["volume_outer"] < 1e-2
     assert "hull" in capsys.readouterr().out
+
+
+def test_locate_from_a_raw_log_with_the_truth_from_optitrack(tmp_path, capsys):
+    from hilloc.intervals.locate_run import _sim_scan
+
+    # The frame types as the recorder sees them (they are moving from hilloc/devices/ to hilloc/, issue 10).
+    from hilloc.live.recording import MocapFrame, RecordingWriter, RigidBodyPose
+
+    truth = np.array([-1.2, 0.4, math.radians(120)])
+    scan, _ = _sim_scan(ROOM.walls, truth)
+    log = tmp_path / "onboard.mcap"
+    writer = RecordingWriter(log)
+    writer.scan(scan)
+    mid = 0.5 * (scan.t_start_s + scan.t_end_s)
+    body = RigidBodyPose("robot", 1, truth[0], truth[1], truth[2], 0.3, True, 0.0005)
+    writer.mocap(MocapFrame(1, mid, mid, mid, (body,)))
+    writer.close()
+    out = tmp_path / "locate.json"
+    code = main(["locate", "--map", str(MAP), "--log", str(log), "--q", "4", "--json", str(out)])
+    data = json.loads(out.read_text())
+    assert code == 0 and data["truth_inside"] is True
+    assert main(["locate", "--map", str(MAP), "--log", str(log), "--scan", "3"]) == 2
+    assert "has 1 scans, scan 3 asked for" in capsys.readouterr().out

@@ -2,7 +2,9 @@
 
 ``--sim`` renders the room (and chair legs and a walking person as clutter) with the RPLidar
 emulator placed on the robot, reads one revolution through the real reader and codec, and
-localizes from a subset of its beams.
+localizes from a subset of its beams. ``--log`` takes the scan from a raw log (the MCAP of
+``hilloc live``, docs/recording-format.md) instead, and the truth, if the log has it, from the
+OptiTrack frame nearest in time.
 """
 
 from __future__ import annotations
@@ -71,26 +73,65 @@ def _clutter_beams(scene, truth: np.ndarray, beams: Beams, t: float) -> int:
     return count
 
 
+def _log_scan(log: Path, lidar_id: str, index: int, body: str):
+    """The ``index``-th scan of ``lidar_id`` in a raw log and the robot body's pose nearest to it."""
+    from hilloc.live.recording import MOCAP_TOPIC, ReadReport, read_recording, scan_topic
+
+    report = ReadReport()
+    scans, poses = [], []
+    for message in read_recording(log, report):
+        if message.topic == scan_topic(lidar_id):
+            scans.append(message.payload)
+        elif message.topic == MOCAP_TOPIC:
+            pose = message.payload.body(body)
+            if pose is not None and pose.tracking_valid:
+                poses.append((message.payload.t_received_s, pose))
+    if report.error:
+        raise MapError(report.error)
+    if index >= len(scans):
+        raise MapError(f"{log}: topic {scan_topic(lidar_id)}: has {len(scans)} scans, scan {index} asked for")
+    scan = scans[index]
+    truth = None
+    if poses:
+        mid = 0.5 * (scan.t_start_s + scan.t_end_s)
+        _, p = min(poses, key=lambda tp: abs(tp[0] - mid))
+        truth = np.array([p.x_m, p.y_m, p.heading_rad % (2 * math.pi)])
+    return scan, truth
+
+
 def run_locate(map_path: str, q: int | None, sim: bool, truth_text: str, rays: int, eps: float,
-               json_path: str | None, out: TextIO | None = None) -> int:  # fmt: skip
+               json_path: str | None, out: TextIO | None = None, log: str | None = None,
+               lidar_id: str = "onboard", scan_index: int = 0, body: str = "robot") -> int:  # fmt: skip
+    """Localize from one scan; returns 0, 1 when the truth is outside although q >= the clutter
+    beams (a broken guarantee), 2 on bad input."""
     path = Path(map_path)
+    clutter = None
     try:
         if not path.is_file():
             raise MapError(f"{map_path}: no such file")
         room_file = load_room_map(path.read_text(), map_path)
-        if not sim:
-            raise MapError("give --sim: localizing from a raw log of an onboard lidar is not supported yet")
-        x, y, deg = (float(v) for v in truth_text.split(","))
+        if sim == (log is not None):
+            raise MapError("give either --sim or --log FILE")
+        if sim:
+            x, y, deg = (float(v) for v in truth_text.split(","))
+            truth = np.array([x, y, math.radians(deg) % (2 * math.pi)])
+            scan, scene = _sim_scan(room_file.walls, truth)
+        else:
+            if not Path(log).is_file():
+                raise MapError(f"{log}: no such file")
+            scan, truth = _log_scan(Path(log), lidar_id, scan_index, body)
     except ValueError as e:
         print(f"hilloc: {e}", file=out)
         return 2
-    truth = np.array([x, y, math.radians(deg) % (2 * math.pi)])
-    scan, scene = _sim_scan(room_file.walls, truth)
     beams = pick_beams(scan.angles_rad, scan.ranges_m, rays, BEARING_BOUND_RAD, RANGE_BOUND_M)
-    clutter = _clutter_beams(scene, truth, beams, 0.5 * (scan.t_start_s + scan.t_end_s))
+    if sim:
+        clutter = _clutter_beams(scene, truth, beams, 0.5 * (scan.t_start_s + scan.t_end_s))
+    where = "no truth in the log" if truth is None else \
+        f"truth ({truth[0]:g}, {truth[1]:g}, {math.degrees(truth[2]):g} deg)"
+    seen = "" if clutter is None else f", {clutter} of them on clutter"
     print(f"{room_file.name}: {room_file.room.size} segments; scan of {len(scan)} samples, {len(beams.range_m)} "
-          f"beams used (e_a {math.degrees(BEARING_BOUND_RAD):.3f} deg, e_r {RANGE_BOUND_M:.4f} m), "
-          f"{clutter} of them on clutter; truth ({x:g}, {y:g}, {deg:g} deg)", file=out)  # fmt: skip
+          f"beams used (e_a {math.degrees(BEARING_BOUND_RAD):.3f} deg, e_r {RANGE_BOUND_M:.4f} m){seen}; {where}",
+          file=out)  # fmt: skip
     print(f"{'q':>3} {'boxes':>6} {'volume':>10} {'comp':>5} {'truth in':>9} {'time s':>7}  hull", file=out)
     qs = [q] if q is not None else range(len(beams.range_m) // 2 + 1)
     total = 0.0
@@ -99,7 +140,7 @@ def run_locate(map_path: str, q: int | None, sim: bool, truth_text: str, rays: i
         paving = locate(room_file.room, beams, qi, eps, robot_radius_m=ROBOT_RADIUS_M)
         seconds = time.perf_counter() - start
         total += seconds
-        inside = paving.contains(truth)
+        inside = None if truth is None else paving.contains(truth)
         comps = paving.components(HEADING_PERIOD)
         hull = paving.hull()
         text = "empty" if hull is None else "".join(f"[{a:.2f}, {c:.2f}]" for a, c in zip(*hull, strict=True))
@@ -113,4 +154,5 @@ def run_locate(map_path: str, q: int | None, sim: bool, truth_text: str, rays: i
             "volume_outer": paving.volume_outer, "components": comps, "time_s": total,
             "beams": int(len(beams.range_m)), "clutter_beams": clutter,
         }, indent=2) + "\n")  # fmt: skip
-    return 1 if (not inside and qi >= clutter) else 0
+    broken = inside is False and clutter is not None and qi >= clutter
+    return 1 if broken else 0
