@@ -113,6 +113,9 @@ def run_locate(map_path: str, q: int | None, sim: bool, truth_text: str, rays: i
         if sim == (log is not None):
             raise MapError("give either --sim or --log FILE")
         if sim:
+            if room_file.obstacles:
+                raise MapError(f"{map_path}: map.obstacles: --sim renders walls only (the emulator's scene has "
+                               "no polygon obstacles); remove them or use --log")  # fmt: skip
             x, y, deg = (float(v) for v in truth_text.split(","))
             truth = np.array([x, y, math.radians(deg) % (2 * math.pi)])
             scan, scene = _sim_scan(room_file.walls, truth)
