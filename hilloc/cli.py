@@ -231,6 +231,38 @@ def _ellipsoid(args: argparse.Namespace) -> int:
     # In simulation 2 every noise is inside its bound: the guaranteed filter must always contain the truth.
     return 1 if args.sim == 2 and summary.mean["robust"].contained < 1.0 else 0
 
+def _sivia(args: argparse.Namespace) -> int:
+    from hilloc.intervals.run import run_case
+
+    return run_case(args.case, args.eps, args.q, args.json, args.rrd, out=sys.stdout)
+
+
+def _locate(args: argparse.Namespace) -> int:
+    from hilloc.intervals.locate_run import run_locate
+
+    return run_locate(args.map, args.q, args.sim, args.truth, args.rays, args.eps, args.json, out=sys.stdout,
+                      log=args.log, lidar_id=args.lidar, scan_index=args.scan, body=args.body)  # fmt: skip
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {value}")
+    return value
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -366,6 +398,39 @@ def build_parser() -> argparse.ArgumentParser:
     ell.add_argument("--json", default=None, help="write the summary as JSON to this file")
     ell.add_argument("--rrd", default=None, help="record the first run for Rerun")
     ell.set_defaults(handler=_ellipsoid)
+
+    sivia = commands.add_parser(
+        "sivia",
+        help="Kieffer et al. 2000 test cases: guaranteed global localization by masked SIVIA",
+        description="Solve one of the paper's test cases (Sec. 6.1-6.3) over [-12, 12]^2 x [0, 2 pi] with 24 "
+        "sonars and print the outer approximation (boxes, volume, connected components, whether it holds the "
+        "truth). Case 3 without --q increases q from 0 until the set is nonempty (OMNE).",
+    )
+    sivia.add_argument("--case", type=int, choices=(1, 2, 3), required=True)
+    sivia.add_argument("--eps", type=_positive_float, default=0.04, help="bisection precision (default: 0.04)")
+    sivia.add_argument("--q", type=_count, default=None, help="outliers tolerated (default: 0; case 3: increase)")
+    sivia.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
+    sivia.add_argument("--rrd", default=None, metavar="FILE", help="also record room, cones and boxes for Rerun")
+    sivia.set_defaults(handler=_sivia)
+
+    locate = commands.add_parser(
+        "locate",
+        help="guaranteed robot pose from one scan of an onboard lidar in a known room (q-relaxed)",
+        description="Find every pose (x, y, theta) in the room consistent with all but q beams of one lidar "
+        "scan (people and chair legs are the outliers). Without --q, q grows from 0 until the set is nonempty.",
+    )
+    locate.add_argument("--map", default="hardware/lab-room.toml", help="room map (default: hardware/lab-room.toml)")
+    locate.add_argument("--q", type=_count, default=None, help="beams that may be outliers (default: increase)")
+    locate.add_argument("--sim", action="store_true", help="emulate the onboard lidar in the mapped room")
+    locate.add_argument("--log", default=None, metavar="FILE", help="take the scan from a raw log (.mcap) instead")
+    locate.add_argument("--lidar", default="onboard", help="with --log: the onboard lidar's id (default: onboard)")
+    locate.add_argument("--scan", type=_count, default=0, help="with --log: which of its scans (default: 0)")
+    locate.add_argument("--body", default="robot", help="with --log: the OptiTrack body giving the truth")
+    locate.add_argument("--truth", default="0.8,-1.2,30", metavar="X,Y,DEG", help="with --sim: the robot's pose")
+    locate.add_argument("--rays", type=_positive_int, default=36, help="beams used from the scan (default: 36)")
+    locate.add_argument("--eps", type=_positive_float, default=0.05, help="bisection precision (default: 0.05)")
+    locate.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
+    locate.set_defaults(handler=_locate)
     return parser
 
 
