@@ -87,7 +87,26 @@ def test_a_violated_bound_is_reported_and_the_set_starts_over(lab_files):
     assert emptied and all(r.reinitialized for r in emptied)
     assert pipeline.reinitializations == len(emptied) == len(pipeline.empty_events)
     assert all(r.status.emptied and r.status.cause for r in emptied)
-    assert emptied[0].state.markers[0].area == pytest.approx(pipeline.field.area)  # back to the field
+    # Restarted from what the other lidars' last scans allow (one lidar may be wrong), not the field.
+    # (The first, before all three lidars have a scan, has nothing to restart from but the field.)
+    small = [r for r in emptied if r.state.markers[0].area < 0.01 * pipeline.field.area]
+    assert pipeline.global_restarts == len(small) >= len(emptied) - 1
+    assert all(check.marker_inside for r, check in results if r.reinitialized)
+
+
+def test_without_global_restart_the_set_starts_over_from_the_field(lab_files):
+    hardware, calibration = lab_files
+    tight = tuple(
+        replace(c, heading_rad=c.heading_rad + math.radians(20)) if c.lidar_id == "lidar2" else c
+        for c in calibration.lidars
+    )
+    scene = Scene()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    pipeline = LabPipeline(hardware, replace(calibration, lidars=tight), detector, restart_outliers=None)
+    results = run(pipeline, completed_scans(40, np.random.default_rng(2), scene), scene, hardware)
+    emptied = [r for r, _ in results if not r.status.ok]
+    assert emptied and pipeline.global_restarts == 0
+    assert emptied[0].state.markers[0].area == pytest.approx(pipeline.field.area)
 
 
 def test_the_calibrated_clock_offset_is_applied(lab_files):

@@ -15,7 +15,9 @@ and intersect with the current set. Nothing is reordered and nothing is dropped 
 is older than ``max_lag_s`` (counted).
 
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
-marker set starts over from the test field (counted as a re-initialisation).
+marker set starts over (counted as a re-initialisation): from the positions that every lidar's
+last scan but one allows (Kieffer et al. 2000's q-relaxed set inversion,
+``hilloc.estimators.global_init``), or from the test field when none is consistent.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from dataclasses import dataclass, replace
 
 from hilloc.config import Calibration, Hardware
 from hilloc.estimators import (
+    Detection,
     LocalizerConfig,
     LocalizerState,
     OmnidirectionalMotion,
@@ -34,6 +37,7 @@ from hilloc.estimators import (
     SetTheoreticLocalizer,
     StepStatus,
 )
+from hilloc.estimators.global_init import global_marker_set
 from hilloc.frames import LidarScan
 from hilloc.geometry import Arc, ConvexPolygon
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
@@ -69,7 +73,11 @@ class LabPipeline:
         background_scans: int = 10,
         max_lag_s: float = 1.0,
         localizer_config: LocalizerConfig | None = None,
+        restart_outliers: int | None = 1,
     ) -> None:
+        """``restart_outliers``: after an empty set, restart from the marker positions that
+        every lidar's last scan but at most this many allows (Kieffer et al.'s q-relaxed set
+        inversion, ``global_marker_set``); None restarts from the whole field."""
         self.hardware = hardware
         self.calibration = calibration
         self.lidar_index = {h.lidar_id: k for k, h in enumerate(hardware.lidars)}
@@ -99,9 +107,14 @@ class LabPipeline:
             motion=OmnidirectionalMotion(calibration.max_speed_mps),
             config=localizer_config,
         )
+        self.restart_outliers = restart_outliers
+        self.sensor_models = tuple(models)
+        # The last scan's detections of each lidar, with the oldest detection's time.
+        self.last_scans: dict[int, tuple[float, list[Detection]]] = {}
         self.time_s: float | None = None
         self.steps = 0
         self.reinitializations = 0
+        self.global_restarts = 0
         self.late_updates = 0
         self.too_late = 0
         self.empty_events: list[StepStatus] = []
@@ -135,9 +148,11 @@ class LabPipeline:
         t = max(d.time_s for d in detections)
         v_max = self.calibration.max_speed_mps
         self.steps += 1
-        measurement = {self.lidar_index[lidar_id]: [
+        index = self.lidar_index[lidar_id]
+        measurement = {index: [
             replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, t - d.time_s)) for d in detections
         ]}  # fmt: skip
+        self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t
@@ -156,11 +171,27 @@ class LabPipeline:
         reinitialized = False
         if not status.ok:
             self.empty_events.append(status)
-            self.localizer.reinitialize([self.field])
+            self.localizer.reinitialize([self._restart_set()])
             self.reinitializations += 1
             reinitialized = True
         return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
                           self.localizer.state)  # fmt: skip
+
+    def _restart_set(self) -> ConvexPolygon:
+        """Where the marker can be after an assumption was violated: the field, cut to what
+        all lidars' last scans but ``restart_outliers`` of them allow (each scan's age times
+        v_max added to its detections' reach); the field when that set is empty."""
+        if self.restart_outliers is None or self.time_s is None:
+            return self.field
+        v_max = self.calibration.max_speed_mps
+        moved = {i: _moved_at_most(v_max, max(0.0, self.time_s - t)) for i, (t, _) in self.last_scans.items()}
+        found = global_marker_set(self.localizer.state.sensors, self.sensor_models,
+                                  {i: dets for i, (_, dets) in self.last_scans.items()}, self.field,
+                                  q=self.restart_outliers, displacement_m=moved)  # fmt: skip
+        if found.is_empty:
+            return self.field
+        self.global_restarts += 1
+        return found
 
     def _late_update(self, measurement, late_by: float) -> StepStatus:
         """Fold in detections ``late_by`` seconds older than the sets (see the module doc)."""
