@@ -166,3 +166,15 @@ def direction_in_arc(dx, dy, arc: Arc) -> bool:
     if offset < 0:
         offset += 2 * mp.pi
     return offset <= mp.mpf(arc.width)
+
+
+def angle_in_arc(angle: float, arc: Arc) -> bool:
+    """Whether the (float) angle lies in the arc modulo 2 pi, decided at 60 digits."""
+    if arc.is_full:
+        return True
+    mp = mpmath.mp.clone()
+    mp.dps = 60
+    offset = mp.fmod(mp.mpf(angle) - mp.mpf(arc.start), 2 * mp.pi)
+    if offset < 0:
+        offset += 2 * mp.pi
+    return offset <= mp.mpf(arc.width)

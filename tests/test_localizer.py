@@ -21,6 +21,8 @@ from hilloc.simulation import lab
 from hilloc.simulation.vehicle import VehicleScenario, car_geometry, ring_of_sensors
 from hilloc.simulation.world import Pose2D, bicycle_step, detect, omni_walk
 
+import exact_oracle as exact
+
 noise_modes = st.sampled_from(["uniform", "extreme"])
 seeds = st.integers(0, 2**32 - 1)
 
@@ -37,7 +39,7 @@ def perturbed_lab_poses(rng):
 def assert_sensors_contained(state, true_poses):
     for i, (s, p) in enumerate(zip(state.sensors, true_poses, strict=True)):
         assert s.position.contains((p.x, p.y)), f"sensor {i} position left its set"
-        assert p.heading in s.heading, f"sensor {i} heading left its set"
+        assert exact.angle_in_arc(p.heading, s.heading), f"sensor {i} heading left its set"
 
 
 def run_lab(seed, noise, steps=200, range_bounds=(lab.RANGE_BOUND_M,) * 3, config=None, all_lidars=False):
@@ -105,7 +107,7 @@ def run_vehicle(seed, noise, steps, sensors=6, config=None):
         for j, m in enumerate(scenario.markers()):
             assert state.markers[j].contains(m), f"step {k}: marker {j} left its set"
         assert state.body.contains_points(np.array(scenario.markers())).all()
-        assert scenario.pose.heading in state.heading, f"step {k}: heading left P_theta"
+        assert exact.angle_in_arc(scenario.pose.heading, state.heading), f"step {k}: heading left P_theta"
         assert_sensors_contained(state, scenario.true_sensors)
         pairs.append(status.candidate_pairs)
     return loc, pairs
@@ -150,7 +152,7 @@ def test_bicycle_propagation_contains_the_discrete_model(case):
     for p, m in zip(moved, offsets, strict=True):
         # The true marker was inside the old set; the new set must contain where it moved (exactly).
         assert p.contains(after.point(m)), m
-    assert after.heading in arc
+    assert exact.angle_in_arc(after.heading, arc)
 
 
 def test_first_order_kinematics_would_miss_the_discrete_model():

@@ -52,7 +52,7 @@ def assert_truth_inside(loc, markers_xy, sensors_xy=(), sensor_headings=()):
         assert exact.is_strictly_convex_ccw(state.markers[j])
     for i, (p, h) in enumerate(zip(sensors_xy, sensor_headings, strict=True)):
         assert exact.contains(state.sensors[i].position, p), f"sensor {i} left its position set"
-        assert h in state.sensors[i].heading, f"sensor {i} heading left its arc"
+        assert exact.angle_in_arc(h, state.sensors[i].heading), f"sensor {i} heading left its arc"
 
 
 # ----- the holes of issue 9, through the public API ----------------------------------------

@@ -67,6 +67,10 @@ class LocalizerConfig:
             raise ValueError(f"LocalizerConfig.shrink_tolerance must be in [0, 1), got {self.shrink_tolerance}")
         if self.max_vertices < 4:
             raise ValueError(f"LocalizerConfig.max_vertices must be >= 4, got {self.max_vertices}")
+        if not 0 < self.arc_step_rad <= math.pi / 2:
+            raise ValueError(f"LocalizerConfig.arc_step_rad must be in (0, pi/2], got {self.arc_step_rad}")
+        if self.body_disk_vertices < 3:
+            raise ValueError(f"LocalizerConfig.body_disk_vertices must be >= 3, got {self.body_disk_vertices}")
 
 
 class _Emptied(Exception):

@@ -103,12 +103,15 @@ class Arc:
         if other.is_full:
             return [self]
         parts = []
-        # Place other's start relative to self's start, in [0, 2*pi).
+        # Place other's start relative to self's start, in [0, 2*pi). The difference and its
+        # reduction round (TWO_PI is not 2 pi): each overlap is widened by that slack, so an
+        # exact overlap narrower than the rounding is kept (outer), never dropped.
         offset = (other.start - self.start) % TWO_PI
+        slack = _WRAP_SLACK * (4.0 + abs(self.start) + abs(other.start))
         # Overlap of [0, w1] with [offset, offset + w2] and with [offset - 2pi, offset - 2pi + w2].
         for shift in (offset, offset - TWO_PI):
-            lo = max(0.0, shift)
-            hi = min(self.width, shift + other.width)
+            lo = max(0.0, shift - slack)
+            hi = min(self.width, shift + other.width + slack)
             if lo <= hi:
                 parts.append(Arc.from_bounds(self.start + lo, self.start + hi))
         return parts

@@ -142,8 +142,10 @@ class ConvexPolygon:
         scale = abs(cx) + abs(cy) + r_max
         g = guard(scale)
         # A vertex at distance r from the centre is placed to ~4 ulps of the scale: its
-        # direction to ~4 ulps * scale / r. The angular widening dominates that too.
-        arc = angles.widen(g + GUARD_REL * scale / (r_max + g))
+        # direction to ~4 ulps * scale / r. The angular widening dominates that too, for the
+        # nearest vertices: the inner chord's at r_min - g (the apex, when there is one, is exact).
+        nearest = r_min - g if r_min - g > 0 else r_max + g
+        arc = angles.widen(g + GUARD_REL * scale / nearest)
         if arc.is_full:
             return cls.disk(centre, r_max, max(8, math.ceil(TWO_PI / max_step_rad)))
         r_out = (r_max + g) * (1 + 4 * _EPS)
@@ -810,9 +812,10 @@ def _line_meet(a: Point, b: Point, c: Point, d: Point) -> Point | None:
     if denom <= 0:
         return None
     t = ((c[0] - a[0]) * sy - (c[1] - a[1]) * sx) / denom
-    if t < 1.0:
-        return None
-    return (a[0] + t * rx, a[1] + t * ry)
+    if not 1.0 <= t < math.inf:
+        return None  # behind b, or (a subnormal denominator) beyond every float
+    meet = (a[0] + t * rx, a[1] + t * ry)
+    return meet if math.isfinite(meet[0]) and math.isfinite(meet[1]) else None
 
 
 def _outward_meet(a: Point, b: Point, c: Point, d: Point, meet: Point) -> Point | None:

@@ -62,6 +62,16 @@ def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
     return math.nextafter(v_max_mps * dt_s, math.inf) if dt_s > 0 else 0.0
 
 
+def _elapsed_at_most(later_s: float, earlier_s: float) -> float:
+    """An upper bound on the time from ``earlier_s`` to ``later_s`` (>= 0). Both are clock
+    readings that were rounded to nearest (the clock-offset correction), so each may be half
+    an ulp off, and their difference rounds once more: at a monotonic clock's 2e7 s an ulp is
+    4 ns, which v_max times would take out of the sets' guard."""
+    gap = later_s - earlier_s
+    slack = 0.5 * (math.ulp(later_s) + math.ulp(earlier_s) + math.ulp(gap))
+    return max(0.0, math.nextafter(gap + slack, math.inf))
+
+
 class LabPipeline:
     """Scans of the lab's lidars to guaranteed sets for its omnidirectional robot."""
 
@@ -150,7 +160,8 @@ class LabPipeline:
         self.steps += 1
         index = self.lidar_index[lidar_id]
         measurement = {index: [
-            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, t - d.time_s)) for d in detections
+            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, _elapsed_at_most(t, d.time_s)))
+            for d in detections
         ]}  # fmt: skip
         self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])
         late_by = 0.0
@@ -158,11 +169,11 @@ class LabPipeline:
             self.time_s = t
             status = self.localizer.update(measurement)
         elif t >= self.time_s:
-            self.localizer.predict(t - self.time_s)
+            self.localizer.predict(_elapsed_at_most(t, self.time_s))
             self.time_s = t
             status = self.localizer.update(measurement)
         else:
-            late_by = self.time_s - t
+            late_by = _elapsed_at_most(self.time_s, t)
             if late_by > self.max_lag_s:
                 self.too_late += 1
                 return StepResult(self.steps, lidar_id, self.time_s, detections,
@@ -184,7 +195,7 @@ class LabPipeline:
         if self.restart_outliers is None or self.time_s is None:
             return self.field
         v_max = self.calibration.max_speed_mps
-        moved = {i: _moved_at_most(v_max, max(0.0, self.time_s - t)) for i, (t, _) in self.last_scans.items()}
+        moved = {i: _moved_at_most(v_max, _elapsed_at_most(self.time_s, t)) for i, (t, _) in self.last_scans.items()}
         found = global_marker_set(self.localizer.state.sensors, self.sensor_models,
                                   {i: dets for i, (_, dets) in self.last_scans.items()}, self.field,
                                   q=self.restart_outliers, displacement_m=moved)  # fmt: skip
