@@ -42,7 +42,7 @@ class LidarConsistent(Leaf):
             bearings = np.array([d.bearing_rad for d in dets], dtype=float)
             self.rows.append((
                 np.array([xmin, ymin]), np.array([xmax, ymax]),
-                ranges - model.range_bound_m, ranges + model.range_bound_m,
+                np.nextafter(ranges - model.range_bound_m, -np.inf), np.nextafter(ranges + model.range_bound_m, np.inf),
                 sensor.heading.lo + bearings - model.bearing_bound_rad - ANGLE_SLACK,
                 sensor.heading.hi + bearings + model.bearing_bound_rad + ANGLE_SLACK,
                 float(grow),
@@ -56,7 +56,8 @@ class LidarConsistent(Leaf):
             if len(r_lo) == 0:
                 out[sel] = b.FALSE  # no detection: this lidar cannot explain any marker position
                 continue
-            m_lo, m_hi = lo[rows[sel]] - grow, hi[rows[sel]] + grow
+            m_lo = np.nextafter(lo[rows[sel]] - grow, -np.inf)  # grown outward, rounded outward
+            m_hi = np.nextafter(hi[rows[sel]] + grow, np.inf)
             # m - s over the marker box (grown by the displacement) and the sensor's position box
             dx = IntervalArray(m_lo[:, 0:1], m_hi[:, 0:1]) - IntervalArray(s_lo[0], s_hi[0])
             dy = IntervalArray(m_lo[:, 1:2], m_hi[:, 1:2]) - IntervalArray(s_lo[1], s_hi[1])

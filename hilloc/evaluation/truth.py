@@ -188,7 +188,9 @@ def _at_least(a, b, c, s: Fraction) -> bool:
     when far from s, else exactly (cross >= s |e|, decided by signs and squares)."""
     ex, ey = b[0] - a[0], b[1] - a[1]
     d = (ex * (c[1] - a[1]) - ey * (c[0] - a[0])) / math.hypot(ex, ey)
-    if abs(d - float(s)) > _EXACT_WITHIN_M:
+    # The float distance is within a few ulps of the coordinates' magnitude of the exact one.
+    scale = abs(a[0]) + abs(a[1]) + abs(b[0]) + abs(b[1]) + abs(c[0]) + abs(c[1])
+    if abs(d - float(s)) > _EXACT_WITHIN_M + 64 * 2.0**-53 * scale:
         return d > float(s)
     ax, ay, bx, by = (Fraction(v) for v in (*a, *b))
     fx, fy = bx - ax, by - ay

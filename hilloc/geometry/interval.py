@@ -125,11 +125,16 @@ def _periodic_range(func, x: Interval, phase: float) -> Interval:
     hi = max(values)
     # Extrema of cos(t - phase) sit at t = phase + k*pi: +1 for even k, -1 for odd k.
     # The search range is widened slightly so that rounding in k never misses one.
-    k_first = math.floor((x.lo - phase) / math.pi - 1e-9)
-    k_last = math.ceil((x.hi - phase) / math.pi + 1e-9)
+    # Far from 0 the candidates t = phase + k*pi are computed to ~|t| ulps: both the range of
+    # k and the window around x grow with the magnitude (extra candidates only widen).
+    magnitude = abs(x.lo) + abs(x.hi)
+    k_slack = 1e-9 + 8 * 2.0**-53 * magnitude
+    window = 1e-12 + 16 * 2.0**-53 * magnitude
+    k_first = math.floor((x.lo - phase) / math.pi - k_slack)
+    k_last = math.ceil((x.hi - phase) / math.pi + k_slack)
     for k in range(k_first, k_last + 1):
         t = phase + k * math.pi
-        if x.lo - 1e-12 <= t <= x.hi + 1e-12:
+        if x.lo - window <= t <= x.hi + window:
             if k % 2 == 0:
                 hi = 1.0
             else:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from fractions import Fraction
 
 import numpy as np
 
@@ -239,17 +240,29 @@ class ConvexPolygon:
         return _contains_exact(self._pts, x, y)
 
     def contains_disk(self, centre: Sequence[float], radius: float) -> bool:
-        """Whether the disk B2(centre, radius) lies in the polygon (float test, for judging)."""
+        """Whether the disk B2(centre, radius) lies in the polygon (exactly: float when the
+        margin is clear, else rational, as the body verdict of the containment check)."""
         pts = self._pts
         n = len(pts)
         if n < 3:
             return False
         x, y = float(centre[0]), float(centre[1])
+        r = float(radius)
         for k in range(n):
             ax, ay = pts[k]
             bx, by = pts[(k + 1) % n]
             ex, ey = bx - ax, by - ay
-            if ex * (y - ay) - ey * (x - ax) < radius * math.hypot(ex, ey):
+            cross = ex * (y - ay) - ey * (x - ax)
+            need = r * math.hypot(ex, ey)
+            error = 16 * _EPS * (abs(ex) + abs(ey)) * (abs(x) + abs(y) + abs(ax) + abs(ay) + r) + _UNDERFLOW_GUARD
+            if cross - need > error:
+                continue
+            if cross - need < -error:
+                return False
+            # Too close to call in floats: distance to the edge's line >= r, in rationals.
+            fax, fay, fx, fy = Fraction(ax), Fraction(ay), Fraction(bx) - Fraction(ax), Fraction(by) - Fraction(ay)
+            exact_cross = fx * (Fraction(y) - fay) - fy * (Fraction(x) - fax)
+            if exact_cross < 0 or exact_cross * exact_cross < Fraction(r) ** 2 * (fx * fx + fy * fy):
                 return False
         return True
 
@@ -832,6 +845,8 @@ def _outward_meet(a: Point, b: Point, c: Point, d: Point, meet: Point) -> Point 
     step = 4 * _EPS * (abs(meet[0]) + abs(meet[1])) + 1e-300
     for _ in range(40):
         m = (meet[0] + step * nx, meet[1] + step * ny)
+        if not (math.isfinite(m[0]) and math.isfinite(m[1])):
+            return None
         if _in_triangle(b, a, m, d) and _in_triangle(c, a, m, d):
             return m
         step *= 4.0

@@ -63,12 +63,13 @@ def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
 
 
 def _elapsed_at_most(later_s: float, earlier_s: float) -> float:
-    """An upper bound on the time from ``earlier_s`` to ``later_s`` (>= 0). Both are clock
-    readings that were rounded to nearest (the clock-offset correction), so each may be half
-    an ulp off, and their difference rounds once more: at a monotonic clock's 2e7 s an ulp is
-    4 ns, which v_max times would take out of the sets' guard."""
+    """An upper bound on the time from ``earlier_s`` to ``later_s`` (>= 0). Each is within 2
+    ulps of the exact time it stands for (a detection's is the mean of its samples' times,
+    summed exactly and divided: 1 ulp; the clock-offset correction: half an ulp more), and
+    their difference rounds once more: at a monotonic clock's 2e7 s an ulp is 4 ns, which
+    v_max times would take out of the sets' guard."""
     gap = later_s - earlier_s
-    slack = 0.5 * (math.ulp(later_s) + math.ulp(earlier_s) + math.ulp(gap))
+    slack = 2.0 * (math.ulp(later_s) + math.ulp(earlier_s)) + math.ulp(gap)
     return max(0.0, math.nextafter(gap + slack, math.inf))
 
 

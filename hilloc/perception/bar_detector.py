@@ -135,7 +135,7 @@ def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorCo
         a, r = angles[k], ranges[k]
         bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
         out.append(BarDetection(scan.lidar_id, bearing, float(np.median(r)) + config.bar_radius_m,
-                                float(times[k].mean()), int(k.size)))  # fmt: skip
+                                math.fsum(times[k].tolist()) / k.size, int(k.size)))  # fmt: skip
     return sorted(out, key=lambda d: d.range_m)
 
 
