@@ -75,9 +75,39 @@ def _live(args: argparse.Namespace) -> int:
         hardware, calibration, Path(args.hardware).read_text(), Path(args.calibration).read_text(),
         Path(args.recordings), args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
+        transport=args.transport,
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
+
+
+def _node(args: argparse.Namespace) -> int:
+    import re
+
+    from hilloc.config import ConfigError, load_hardware
+    from hilloc.transport import node
+    from hilloc.transport.zenoh_bus import TransportError
+
+    try:
+        hardware = load_hardware(args.hardware)
+        if args.lab is not None and not re.fullmatch(r"[A-Za-z0-9_\-]+", args.lab):
+            raise ConfigError(f"--lab: expected an id of letters, digits, '_' or '-', got {args.lab!r}")
+        transport = node.node_transport(hardware, args.lab, args.listen, args.connect)
+        if args.device == "lidar":
+            device = node.lidar_node(hardware, args.id, transport, args.port, args.serial)
+        else:
+            server = None
+            if args.server:
+                host, _, port = args.server.rpartition(":")
+                if not host or not port.isdigit() or not 0 < int(port) < 65536:
+                    raise ConfigError(f"--server: expected HOST:PORT, got {args.server!r}")
+                server = (host, int(port))
+            device = node.natnet_node(hardware, transport, server, args.local_address)
+        node.run(device, transport, args.duration, sys.stdout)
+    except (ConfigError, ValueError, TransportError) as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
+    return 0
 
 
 def _unplug_spec(text: str, lidars: list[str]) -> tuple[str, float, float]:
@@ -318,7 +348,36 @@ def build_parser() -> argparse.ArgumentParser:
     )
     live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
                       help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
+    live.add_argument("--transport", choices=("usb", "zenoh"), default="usb",
+                      help="usb: open the devices on this PC (default); zenoh: subscribe to their `hilloc node`s "
+                      "(endpoints: the hardware file's [transport]; with --sim, nodes on loopback)")  # fmt: skip
     live.set_defaults(handler=_live)
+
+    node = commands.add_parser(
+        "node",
+        help="run one device's reader on this host and publish its frames over Zenoh",
+        description="Read one lidar (or the OptiTrack stream) on the host it is plugged into and publish its frames "
+        "under hilloc/<lab>/lidar/<id>/scan (hilloc/<lab>/mocap/frame) for `hilloc live --transport zenoh`.",
+    )
+    node_devices = node.add_subparsers(dest="device", required=True)
+    node_lidar = node_devices.add_parser("lidar", help="publish one lidar's scans")
+    node_lidar.add_argument("--id", required=True, help="the lidar's id in the hardware file")
+    node_lidar.add_argument("--port", default=None, help="device path or pyserial URL (default: the hardware file's)")
+    node_lidar.add_argument("--serial", default=None, help="expected serial (default: the hardware file's)")
+    node_natnet = node_devices.add_parser("natnet", help="publish OptiTrack frames")
+    node_natnet.add_argument("--server", default=None, metavar="HOST:PORT",
+                             help="Motive's command address (default: the hardware file's)")  # fmt: skip
+    node_natnet.add_argument("--local-address", default=None, help="interface to bind (default: the hardware file's)")
+    for device in (node_lidar, node_natnet):
+        device.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
+        device.add_argument("--lab", default=None, help="lab id of the keys (default: [transport] lab_id)")
+        device.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                            help="Zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447 (repeatable; "
+                            "default: [transport] connect)")  # fmt: skip
+        device.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                            help="Zenoh endpoint to listen on (repeatable; default: [transport] listen)")  # fmt: skip
+        device.add_argument("--duration", type=float, default=None, help="seconds to run (default: until stopped)")
+        device.set_defaults(handler=_node)
 
     rep = commands.add_parser(
         "replay",

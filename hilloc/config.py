@@ -40,6 +40,54 @@ class NatNetHardware:
 
 
 @dataclass(frozen=True)
+class TransportConfig:
+    """``[transport]``: how ``--transport zenoh`` reaches nodes on other hosts (hilloc/transport/)."""
+
+    lab_id: str  # the <lab> of the key expressions hilloc/<lab>/...
+    listen: tuple[str, ...]  # Zenoh endpoints this host listens on, e.g. "tcp/0.0.0.0:7447"
+    connect: tuple[str, ...]  # Zenoh endpoints this host connects to, e.g. "tcp/10.0.0.2:7447"
+    multicast_scouting: bool = False
+    clock_drift_ppm: float = 100.0  # bound on how much faster one host's clock runs than another's
+    clock_sync_interval_s: float = 0.5
+    max_clock_bound_s: float = 0.005  # samples whose time is less certain than this are refused
+    node_timeout_s: float = 1.0  # a node silent for this long is reported gone
+
+
+TRANSPORT_KEYS = ("lab_id", "listen", "connect", "multicast_scouting", "clock_drift_ppm", "clock_sync_interval_s",
+                  "max_clock_bound_s", "node_timeout_s")  # fmt: skip
+_ENDPOINT = r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+"
+
+
+def _transport(root: _Fields) -> TransportConfig | None:
+    if "transport" not in root.table:
+        return None
+    t = root.table_of("transport")
+    for key in t.table:
+        if key not in TRANSPORT_KEYS:
+            raise ConfigError(f"{t.source}: {t.prefix}{key}: unknown key; expected one of {', '.join(TRANSPORT_KEYS)}")
+
+    def endpoints(key: str) -> tuple[str, ...]:
+        value = t.get(key, [], "a list of Zenoh endpoints")
+        if not isinstance(value, list) or not all(isinstance(v, str) and re.fullmatch(_ENDPOINT, v) for v in value):
+            raise t.fail(key, 'a list of Zenoh endpoints such as ["tcp/10.0.0.2:7447"]', value)
+        return tuple(value)
+
+    scouting = t.get("multicast_scouting", False, "true or false")
+    if not isinstance(scouting, bool):
+        raise t.fail("multicast_scouting", "true or false", scouting)
+    return TransportConfig(
+        lab_id=t.text("lab_id", pattern=r"[A-Za-z0-9_\-]+", expected="an id of letters, digits, '_' or '-'"),
+        listen=endpoints("listen"),
+        connect=endpoints("connect"),
+        multicast_scouting=scouting,
+        clock_drift_ppm=t.number("clock_drift_ppm", "a drift rate in ppm >= 0", low=0, default=100.0),
+        clock_sync_interval_s=t.number("clock_sync_interval_s", "seconds > 0", low=0, low_open=True, default=0.5),
+        max_clock_bound_s=t.number("max_clock_bound_s", "seconds > 0", low=0, low_open=True, default=0.005),
+        node_timeout_s=t.number("node_timeout_s", "seconds > 0", low=0, low_open=True, default=1.0),
+    )
+
+
+@dataclass(frozen=True)
 class Hardware:
     """What is plugged in where, and the geometry of the robot and the test field."""
 
@@ -50,6 +98,7 @@ class Hardware:
     bar_radius_m: float
     lidars: tuple[LidarHardware, ...]
     natnet: NatNetHardware
+    transport: TransportConfig | None = None  # the [transport] table, if there is one
 
 
 @dataclass(frozen=True)
@@ -206,6 +255,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         bar_radius_m=robot.number("marker_bar_radius_m", "a radius in metres > 0", low=0, low_open=True),
         lidars=tuple(lidars),
         natnet=natnet,
+        transport=_transport(root),
     )
 
 

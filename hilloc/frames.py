@@ -30,6 +30,9 @@ class LidarScan:
     ranges_m: np.ndarray
     quality: np.ndarray
     sample_times_s: np.ndarray
+    # How far the sample times may be from the truth's clock beyond the calibrated offset: a
+    # node's clock offset bound across hosts (hilloc/transport/clock.py), 0 for local readers.
+    time_bound_s: float = 0.0
 
     def __len__(self) -> int:
         return int(self.angles_rad.shape[0])

@@ -58,6 +58,11 @@ def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
     return math.nextafter(v_max_mps * dt_s, math.inf) if dt_s > 0 else 0.0
 
 
+def _plus(gap_s: float, bound_s: float) -> float:
+    """gap + bound, rounded up (the gap itself when there is no bound)."""
+    return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
+
+
 class LabPipeline:
     """Scans of the lab's lidars to guaranteed sets for its omnidirectional robot."""
 
@@ -115,7 +120,7 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         scan = self._corrected(scan)
-        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)))
+        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)), scan.time_bound_s)
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log
@@ -125,8 +130,12 @@ class LabPipeline:
         offset = self.calibration.lidar(lidar_id).clock_offset_s
         return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections))
 
-    def _fold(self, lidar_id: str, detections: tuple[BarDetection, ...]) -> StepResult | None:
-        """Fold detections already on the OptiTrack clock."""
+    def _fold(
+        self, lidar_id: str, detections: tuple[BarDetection, ...], time_bound_s: float = 0.0
+    ) -> StepResult | None:
+        """Fold detections already on the OptiTrack clock, their times off by at most
+        ``time_bound_s`` (a remote node's clock bound: the marker may have moved v_max times
+        that much more; docs/soundness.md, "Sensors on other hosts")."""
         if not detections:
             return None
         # The sets are updated at the newest detection's time; an older one (clutter is in
@@ -136,7 +145,8 @@ class LabPipeline:
         v_max = self.calibration.max_speed_mps
         self.steps += 1
         measurement = {self.lidar_index[lidar_id]: [
-            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, t - d.time_s)) for d in detections
+            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, _plus(t - d.time_s, time_bound_s)))
+            for d in detections
         ]}  # fmt: skip
         late_by = 0.0
         if self.time_s is None:

@@ -46,6 +46,40 @@ def _schema(title: str) -> bytes:
     return json.dumps({"title": title, "type": "object"}).encode()
 
 
+def scan_message(scan: LidarScan) -> dict[str, Any]:
+    """A scan as the raw log and the wire (hilloc/transport) carry it."""
+    message = {
+        "lidar_id": scan.lidar_id, "serial": scan.serial, "t_start_s": scan.t_start_s,
+        "t_end_s": scan.t_end_s, "wall_time_s": scan.wall_time_s,
+        "angles_rad": scan.angles_rad.tolist(), "ranges_m": scan.ranges_m.tolist(),
+        "quality": scan.quality.tolist(), "sample_times_s": scan.sample_times_s.tolist(),
+    }  # fmt: skip
+    if scan.time_bound_s:
+        message["time_bound_s"] = scan.time_bound_s
+    return message
+
+
+def mocap_message(frame: MocapFrame) -> dict[str, Any]:
+    return {
+        "frame_number": frame.frame_number, "server_time_s": frame.server_time_s,
+        "t_received_s": frame.t_received_s, "wall_time_s": frame.wall_time_s,
+        "bodies": [b.__dict__ for b in frame.bodies],
+    }  # fmt: skip
+
+
+def detections_message(lidar_id: str, time_s: float, detections: list[BarDetection]) -> dict[str, Any]:
+    return {
+        "lidar_id": lidar_id, "time_s": time_s,
+        "detections": [{"bearing_rad": d.bearing_rad, "range_m": d.range_m, "time_s": d.time_s,
+                        "samples": d.samples} for d in detections],
+    }  # fmt: skip
+
+
+def encode_message(message: dict[str, Any]) -> bytes:
+    """JSON with Python's exact float repr (NaN allowed: a lost rigid body's pose)."""
+    return json.dumps(message, separators=(",", ":"), allow_nan=True).encode()
+
+
 class RecordingWriter:
     """Writes one session's raw log incrementally."""
 
@@ -72,7 +106,7 @@ class RecordingWriter:
     def _write(self, topic: str, schema: str, message: dict[str, Any], time_s: float) -> None:
         self._sequence += 1
         stamp = int(time_s * 1e9)
-        data = json.dumps(message, separators=(",", ":"), allow_nan=True).encode()
+        data = encode_message(message)
         self._writer.add_message(self._channel(topic, schema), int(time.time() * 1e9), data, stamp, self._sequence)
         self.messages += 1
         now = time.monotonic()
@@ -88,26 +122,14 @@ class RecordingWriter:
         self._file.flush()
 
     def scan(self, scan: LidarScan) -> None:
-        self._write(scan_topic(scan.lidar_id), "hilloc.LidarScan", {
-            "lidar_id": scan.lidar_id, "serial": scan.serial, "t_start_s": scan.t_start_s,
-            "t_end_s": scan.t_end_s, "wall_time_s": scan.wall_time_s,
-            "angles_rad": scan.angles_rad.tolist(), "ranges_m": scan.ranges_m.tolist(),
-            "quality": scan.quality.tolist(), "sample_times_s": scan.sample_times_s.tolist(),
-        }, scan.t_end_s)  # fmt: skip
+        self._write(scan_topic(scan.lidar_id), "hilloc.LidarScan", scan_message(scan), scan.t_end_s)
 
     def mocap(self, frame: MocapFrame) -> None:
-        self._write(MOCAP_TOPIC, "hilloc.MocapFrame", {
-            "frame_number": frame.frame_number, "server_time_s": frame.server_time_s,
-            "t_received_s": frame.t_received_s, "wall_time_s": frame.wall_time_s,
-            "bodies": [b.__dict__ for b in frame.bodies],
-        }, frame.t_received_s)  # fmt: skip
+        self._write(MOCAP_TOPIC, "hilloc.MocapFrame", mocap_message(frame), frame.t_received_s)
 
     def detections(self, lidar_id: str, time_s: float, detections: list[BarDetection]) -> None:
-        self._write(detections_topic(lidar_id), "hilloc.Detections", {
-            "lidar_id": lidar_id, "time_s": time_s,
-            "detections": [{"bearing_rad": d.bearing_rad, "range_m": d.range_m, "time_s": d.time_s,
-                            "samples": d.samples} for d in detections],
-        }, time_s)  # fmt: skip
+        self._write(detections_topic(lidar_id), "hilloc.Detections", detections_message(lidar_id, time_s, detections),
+                    time_s)  # fmt: skip
 
     def step(self, message: dict[str, Any], time_s: float) -> None:
         self._write(STEP_TOPIC, "hilloc.Step", message, time_s)
@@ -256,7 +278,18 @@ def _scan(m: dict, where: str) -> LidarScan:
         ranges_m=_array(m, "ranges_m", where, float, len(angles)),
         quality=_array(m, "quality", where, np.uint8, len(angles)),
         sample_times_s=_array(m, "sample_times_s", where, float, len(angles)),
+        time_bound_s=_bound(m, "time_bound_s", where),
     )  # fmt: skip
+
+
+def _bound(m: dict, key: str, where: str) -> float:
+    """An optional half-width >= 0 (0 when absent)."""
+    if key not in m:
+        return 0.0
+    value = _number(m, key, where)
+    if value < 0:
+        raise _fail(where, key, "a finite number >= 0", value)
+    return value
 
 
 def _mocap(m: dict, where: str) -> MocapFrame:

@@ -29,9 +29,7 @@ import numpy as np
 
 from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
-from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
-from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.evaluation.containment import containment
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame
@@ -48,6 +46,7 @@ from hilloc.live.recording import (
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
+from hilloc.transport.readers import open_readers
 
 #: Per-sample noise of the emulated lidars: an A1's order of magnitude, not the paper's
 #: detection-level bounds (which the calibration file carries for the estimator).
@@ -313,9 +312,11 @@ def run_live(
     unplug: tuple[str, float, float] | None = None,
     out=None,
     detector: DetectorConfig | None = None,
+    transport: str = "usb",
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
-    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
+    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run.
+    ``transport`` ``zenoh``: subscribe to the devices' nodes (with ``sim``, started here)."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
     emulators: list = []
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
@@ -327,15 +328,8 @@ def run_live(
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
     live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
     live.console = out
-    lidars = [
-        RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
-        for h in hardware.lidars
-    ]
-    natnet = NatNetReader(
-        (hardware.natnet.server, hardware.natnet.command_port), (hardware.natnet.robot_body,),
-        up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
-        multicast_group=hardware.natnet.multicast_group,
-    ).start()  # fmt: skip
+    readers = open_readers(hardware, transport, sim_nodes=sim)  # USB devices or their Zenoh nodes
+    lidars, natnet = readers.lidars, readers.natnet
     start = time.monotonic()
     unplugged = False
     last_health = start
@@ -373,15 +367,14 @@ def run_live(
     except KeyboardInterrupt:
         pass
     finally:
-        for reader in [*lidars, natnet]:
-            reader.stop()
+        readers.stop()
         for emulator in emulators:
             emulator.close()
         summary = live.close()
         summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
         summary.reader_errors["natnet"] = natnet.health().last_error
     if out:
-        for line in summary.lines():
+        for line in summary.lines() + readers.lines():
             out.write(line + "\n")
     return summary
 
