@@ -351,7 +351,8 @@ def run_live(
                 live.scan(scan, arrived=scan.t_end_s)
             now = time.monotonic()
             if unplug and not unplugged and now - start >= unplug[1]:
-                emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
+                if not readers.unplug(unplug[0], unplug[2]):  # over Zenoh: its node is killed instead
+                    emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
                 unplugged = True
             if now - last_health >= 0.5:
                 last_health = now

@@ -155,17 +155,18 @@ def spawn(kind: str, hardware_path: Path, transport: TransportConfig, *extra: st
         return subprocess.Popen([*args, *extra], stdout=f, stderr=subprocess.STDOUT)
 
 
-def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Path | None = None) -> list:
+def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Path | None = None) -> dict:
     """One node process per device of ``hardware`` (whose ports and NatNet server are the
-    emulators' addresses), publishing for ``transport.lab_id`` to ``transport``'s endpoints."""
+    emulators' addresses), publishing for ``transport.lab_id`` to ``transport``'s endpoints;
+    by lidar id (``natnet`` for the motion-capture node)."""
     path = Path(hardware.path).resolve()
-    nodes = []
+    nodes = {}
     for h in hardware.lidars:
         extra = ["--id", h.lidar_id, "--port", h.port] + (["--serial", h.serial] if h.serial else [])
         log = log_dir / f"node-{h.lidar_id}.log" if log_dir else None
-        nodes.append(spawn("lidar", path, transport, *extra, log=log))
+        nodes[h.lidar_id] = spawn("lidar", path, transport, *extra, log=log)
     nn = hardware.natnet
     extra = ["--server", f"{nn.server}:{nn.command_port}"] + (["--local-address", nn.local_address]
                                                               if nn.local_address else [])  # fmt: skip
-    nodes.append(spawn("natnet", path, transport, *extra, log=log_dir / "node-natnet.log" if log_dir else None))
+    nodes["natnet"] = spawn("natnet", path, transport, *extra, log=log_dir / "node-natnet.log" if log_dir else None)
     return nodes

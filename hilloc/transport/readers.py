@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import queue
+import subprocess
 import threading
 import time
 from collections import Counter
@@ -236,8 +237,27 @@ class Readers:
     natnet: DeviceReader
     session: object | None = None
     gatekeeper: Gatekeeper | None = None
-    nodes: list = field(default_factory=list)  # node processes started for the emulated lab
+    nodes: dict = field(default_factory=dict)  # node processes started for the emulated lab, by device
     _closers: list = field(default_factory=list)
+    _restarts: list = field(default_factory=list)
+
+    def unplug(self, lidar_id: str, duration_s: float) -> bool:
+        """Emulated lab over Zenoh: kill ``lidar_id``'s node (SIGKILL, no goodbye) and start
+        it again ``duration_s`` later; False when there is no such node (local readers)."""
+        process = self.nodes.get(lidar_id)
+        if process is None:
+            return False
+        process.kill()
+        process.wait(timeout=5)
+
+        def restart() -> None:
+            self.nodes[lidar_id] = subprocess.Popen(process.args, stdout=subprocess.DEVNULL,
+                                                    stderr=subprocess.DEVNULL)  # fmt: skip
+
+        timer = threading.Timer(duration_s, restart)
+        timer.start()
+        self._restarts.append(timer)
+        return True
 
     def stop(self) -> None:
         for reader in [*self.lidars, self.natnet]:
@@ -245,9 +265,12 @@ class Readers:
         for close in self._closers:
             with contextlib.suppress(Exception):
                 close()
-        for process in self.nodes:
+        for timer in self._restarts:
+            timer.cancel()
+            timer.join()
+        for process in self.nodes.values():
             process.terminate()
-        for process in self.nodes:
+        for process in self.nodes.values():
             try:
                 process.wait(timeout=5)
             except Exception:  # noqa: BLE001 - a node that does not stop in time is killed
@@ -294,12 +317,13 @@ def open_readers(hardware: Hardware, transport: str = "usb", transport_config: T
     from hilloc.transport.zenoh_bus import open_session
 
     config = transport_config or hardware.transport
-    nodes = []
+    nodes = {}
     if sim_nodes:
         from hilloc.transport.node import spawn_lab_nodes
         from hilloc.transport.zenoh_bus import free_loopback_endpoint
 
-        config = sim_transport(free_loopback_endpoint(), config)
+        kept = config is not None and config.listen and config.listen[0].startswith(LOOPBACK)
+        config = sim_transport(config.listen[0] if kept else free_loopback_endpoint(), config)
         nodes = spawn_lab_nodes(hardware, replace(config, listen=(), connect=config.listen))
     if config is None:
         raise ValueError(f"{hardware.path}: transport: missing; --transport zenoh needs a [transport] table")
@@ -312,10 +336,12 @@ def open_readers(hardware: Hardware, transport: str = "usb", transport_config: T
 
 
 SIM_LAB_ID = "sim"
+LOOPBACK = "tcp/127.0.0.1:"
 
 
 def sim_transport(endpoint: str, base: TransportConfig | None = None) -> TransportConfig:
-    """The emulated lab's transport: the service listens on ``endpoint`` (loopback), scouting
-    off; clock settings from ``base`` (the hardware's table) when there is one."""
+    """The emulated lab's transport: lab id ``sim``, the service listens on ``endpoint``
+    (loopback: the hardware table's first ``listen`` if that is ``tcp/127.0.0.1:PORT``, else a
+    free port), scouting off; clock settings from ``base`` (the hardware's table) if any."""
     base = base or TransportConfig(SIM_LAB_ID, (), ())
     return replace(base, lab_id=SIM_LAB_ID, listen=(endpoint,), connect=(), multicast_scouting=False)

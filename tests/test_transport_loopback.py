@@ -1,0 +1,115 @@
+"""The lab over Zenoh on loopback: three lidar nodes and one mocap node, each its own process
+against the emulators, the service subscribing (explicit tcp/127.0.0.1 endpoint, scouting
+off); one node killed and restarted mid-run; foreign lab ids and unknown lidars refused and
+counted; compared with the same emulated lab read directly."""
+
+import io
+import re
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from hilloc.config import TransportConfig, load_calibration, load_hardware
+from hilloc.live.recording import read_recording
+from hilloc.live.service import replay, run_live
+from hilloc.transport import keys
+from hilloc.transport.zenoh_bus import free_loopback_endpoint, zenoh_config
+
+zenoh = pytest.importorskip("zenoh")
+pytest.importorskip("rerun")
+
+ROOT = Path(__file__).resolve().parents[1]
+HARDWARE = ROOT / "hardware" / "lab.toml"
+CALIBRATION = ROOT / "calibration" / "lab.toml"
+DURATION_S = 16.0
+KILL_AT_S, DOWN_FOR_S = 7.0, 2.0
+
+
+def intruder(endpoint: str, stop: threading.Event) -> None:
+    """Another participant on the bus: samples for another lab, for a lidar the hardware file
+    does not list, and one on a real key that no measured clock stamped."""
+    stop.wait(4.0)
+    session = zenoh.open(zenoh_config((), (endpoint,)))
+    try:
+        time.sleep(0.5)
+        for _ in range(5):
+            session.put(keys.scan_key("otherlab", "lidar1"), b"{}")
+            session.put(keys.scan_key("sim", "lidar9"), b"{}")
+            time.sleep(0.05)
+        session.put(keys.scan_key("sim", "lidar3"), b"{}", attachment=b"not-a-clock-id")
+        time.sleep(0.5)
+    finally:
+        session.close()
+
+
+@pytest.fixture(scope="module")
+def zenoh_run(tmp_path_factory):
+    out_dir = tmp_path_factory.mktemp("zenoh")
+    endpoint = free_loopback_endpoint()
+    hardware = replace(load_hardware(HARDWARE), transport=TransportConfig("sim", (endpoint,), ()))
+    calibration = load_calibration(CALIBRATION, hardware)
+    stop = threading.Event()
+    rogue = threading.Thread(target=intruder, args=(endpoint, stop), daemon=True)
+    rogue.start()
+    out = io.StringIO()
+    summary = run_live(hardware, calibration, HARDWARE.read_text(), CALIBRATION.read_text(), out_dir, DURATION_S,
+                       session="zenoh", sim=True, transport="zenoh", unplug=("lidar2", KILL_AT_S, DOWN_FOR_S),
+                       out=out)  # fmt: skip
+    stop.set()
+    rogue.join(timeout=10)
+    return summary, out.getvalue(), out_dir
+
+
+def counters(text: str, key: str) -> dict[str, int]:
+    line = next(line for line in text.splitlines() if line.startswith(f"zenoh {key}:"))
+    return {name: int(n) for n, name in re.findall(r"(\d+) (frames|connects|disconnects|refused|unsynchronized|"
+                                                   r"dropped|exchanges|resets)", line)}  # fmt: skip
+
+
+def test_every_checked_step_contains_the_truth(zenoh_run):
+    summary, text, _ = zenoh_run
+    assert summary.steps >= 25, text
+    assert summary.checked >= 20 and summary.empty_sets == 0, text
+    assert summary.marker_contained == summary.checked and summary.body_contained == summary.checked, text
+
+
+def test_the_killed_node_is_reported_gone_and_comes_back(zenoh_run):
+    summary, text, out_dir = zenoh_run
+    lidar2 = counters(text, keys.scan_key("sim", "lidar2"))
+    assert lidar2["disconnects"] >= 1 and lidar2["connects"] >= 2, text
+    assert lidar2["resets"] >= 1, text  # the new process has a new clock: measured afresh
+    for other in ("lidar1", "lidar3"):
+        assert counters(text, keys.scan_key("sim", other))["disconnects"] == 0, text
+    steps = [m.payload for m in read_recording(out_dir / "zenoh.mcap") if m.topic == "/estimate/step"]
+    first, last = steps[0]["time_s"], steps[-1]["time_s"]
+    after = [s for s in steps if s["lidar_id"] == "lidar2" and s["time_s"] > first + KILL_AT_S + DOWN_FOR_S]
+    assert after and last - after[-1]["time_s"] < 2.0, "lidar2's restarted node did not feed the estimator"
+
+
+def test_foreign_lab_ids_and_unknown_lidars_are_refused_and_counted(zenoh_run):
+    _, text, _ = zenoh_run
+    assert "refused 5 samples for other lab ids {'otherlab': 5}" in text, text
+    assert "refused 5 samples of lidars not in the hardware file {'lidar9': 5}" in text, text
+    assert counters(text, keys.scan_key("sim", "lidar3"))["unsynchronized"] >= 1, text
+
+
+def test_scans_carry_their_clock_bound_and_replay_to_the_same_sets(zenoh_run, tmp_path):
+    _, _, out_dir = zenoh_run
+    log = out_dir / "zenoh.mcap"
+    bounds = [m.payload.time_bound_s for m in read_recording(log) if m.topic.endswith("/scan")]
+    assert bounds and all(0 < b <= 0.005 for b in bounds)
+    summary, computed, recorded, report = replay(log, tmp_path / "replay.rrd")
+    assert report.error is None and computed == recorded and len(computed) > 0
+
+
+def test_the_same_lab_read_directly_contains_the_truth_too(zenoh_run, tmp_path):
+    zenoh_summary, _, _ = zenoh_run
+    hardware = load_hardware(HARDWARE)
+    calibration = load_calibration(CALIBRATION, hardware)
+    direct = run_live(hardware, calibration, HARDWARE.read_text(), CALIBRATION.read_text(), tmp_path, 10.0,
+                      session="direct", sim=True)  # fmt: skip
+    for s in (direct, zenoh_summary):
+        assert s.checked > 0 and s.marker_contained == s.checked and s.body_contained == s.checked
