@@ -67,12 +67,19 @@ def _live(args: argparse.Namespace) -> int:
         if args.sim_unplug:
             lidar, at, duration = _unplug_spec(args.sim_unplug, [h.lidar_id for h in hardware.lidars])
             unplug = (lidar, at, duration)
+        hardware_text = Path(args.hardware).read_text()
+        if args.sim_robots is not None:
+            if not args.sim:
+                raise ConfigError("--sim-robots: only with --sim (list real robots as [[robots]] in the hardware file)")
+            from hilloc.live.multi_robot import with_sim_robots
+
+            hardware, hardware_text = with_sim_robots(hardware, hardware_text, args.sim_robots)
     except ConfigError as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
     viewer = args.viewer or _default_viewer()
     summary = run_live(
-        hardware, calibration, Path(args.hardware).read_text(), Path(args.calibration).read_text(),
+        hardware, calibration, hardware_text, Path(args.calibration).read_text(),
         Path(args.recordings), args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
         transport=args.transport,
@@ -102,7 +109,7 @@ def _node(args: argparse.Namespace) -> int:
                 if not host or not port.isdigit() or not 0 < int(port) < 65536:
                     raise ConfigError(f"--server: expected HOST:PORT, got {args.server!r}")
                 server = (host, int(port))
-            device = node.natnet_node(hardware, transport, server, args.local_address)
+            device = node.natnet_node(hardware, transport, server, args.local_address, tuple(args.body))
         node.run(device, transport, args.duration, sys.stdout)
     except (ConfigError, ValueError, TransportError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -348,6 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
                       help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
+    live.add_argument("--sim-robots", type=_positive_int, default=None, metavar="N",
+                      help="with --sim: N robots at once, each its own bar and rigid body (up to 8)")  # fmt: skip
     live.add_argument("--transport", choices=("usb", "zenoh"), default="usb",
                       help="usb: open the devices on this PC (default); zenoh: subscribe to their `hilloc node`s "
                       "(endpoints: the hardware file's [transport]; with --sim, nodes on loopback)")  # fmt: skip
@@ -368,6 +377,8 @@ def build_parser() -> argparse.ArgumentParser:
     node_natnet.add_argument("--server", default=None, metavar="HOST:PORT",
                              help="Motive's command address (default: the hardware file's)")  # fmt: skip
     node_natnet.add_argument("--local-address", default=None, help="interface to bind (default: the hardware file's)")
+    node_natnet.add_argument("--body", action="append", default=[], metavar="NAME",
+                             help="rigid body to publish (repeatable; default: the hardware's robots)")  # fmt: skip
     for device in (node_lidar, node_natnet):
         device.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
         device.add_argument("--lab", default=None, help="lab id of the keys (default: [transport] lab_id)")

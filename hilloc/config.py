@@ -53,6 +53,48 @@ class TransportConfig:
     node_timeout_s: float = 1.0  # a node silent for this long is reported gone
 
 
+@dataclass(frozen=True)
+class RobotHardware:
+    """``[[robots]]``: one of several robots tracked at once, each carrying a marker bar."""
+
+    name: str  # its rigid body in Motive (the ground truth)
+    radius_m: float
+    max_speed_mps: float | None  # None: the calibration's v_max
+    start: tuple[float, float, float, float] | None  # (xmin, ymin, xmax, ymax) it (re)starts in; None: the field
+
+
+ROBOT_KEYS = ("name", "radius_m", "max_speed_mps", "start")
+
+
+def _robots(root: _Fields, default_radius_m: float) -> tuple[RobotHardware, ...]:
+    if "robots" not in root.table:
+        return ()
+    robots = []
+    for f in root.tables("robots"):
+        for key in f.table:
+            if key not in ROBOT_KEYS:
+                raise ConfigError(f"{f.source}: {f.prefix}{key}: unknown key; expected one of {', '.join(ROBOT_KEYS)}")
+        name = f.text("name", expected="the robot's rigid body name in Motive")
+        if name in [r.name for r in robots]:
+            raise f.fail("name", "a rigid body not used by another robot", name)
+        start = f.get("start", None)
+        if start is not None and not (
+            isinstance(start, list) and len(start) == 4
+            and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in start)
+            and start[0] < start[2] and start[1] < start[3]
+        ):  # fmt: skip
+            raise f.fail("start", "a box [xmin_m, ymin_m, xmax_m, ymax_m] with xmin < xmax, ymin < ymax", start)
+        speed = f.get("max_speed_mps", None)
+        robots.append(RobotHardware(
+            name=name,
+            radius_m=f.number("radius_m", "a radius in metres >= 0", low=0, default=default_radius_m),
+            max_speed_mps=None if speed is None else f.number("max_speed_mps", "a speed in m/s > 0", low=0,
+                                                              low_open=True),
+            start=None if start is None else tuple(float(v) for v in start),
+        ))  # fmt: skip
+    return tuple(robots)
+
+
 TRANSPORT_KEYS = ("lab_id", "listen", "connect", "multicast_scouting", "clock_drift_ppm", "clock_sync_interval_s",
                   "max_clock_bound_s", "node_timeout_s")  # fmt: skip
 _ENDPOINT = r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+"
@@ -99,6 +141,7 @@ class Hardware:
     lidars: tuple[LidarHardware, ...]
     natnet: NatNetHardware
     transport: TransportConfig | None = None  # the [transport] table, if there is one
+    robots: tuple[RobotHardware, ...] = ()  # [[robots]]: several robots at once (none: natnet.robot_body alone)
 
 
 @dataclass(frozen=True)
@@ -256,6 +299,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         lidars=tuple(lidars),
         natnet=natnet,
         transport=_transport(root),
+        robots=_robots(root, robot.number("radius_m", "a radius in metres >= 0", low=0)),
     )
 
 

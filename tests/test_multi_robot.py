@@ -6,12 +6,13 @@ import math
 import random
 
 import pytest
-from exact_oracle import contains
 
 from hilloc.estimators import Detection, SensorModel
 from hilloc.estimators.multi_robot import Body, MultiRobotTracker
 from hilloc.geometry import ConvexPolygon
 from hilloc.simulation import lab
+
+from exact_oracle import contains
 
 E_A, E_R = lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M
 

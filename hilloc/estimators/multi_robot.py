@@ -78,6 +78,7 @@ class MultiRobotStatus:
     emptied: str | None = None
     cause: str | None = None
     survivors: tuple[tuple[tuple[int, ...], ...], ...] = ()
+    robot: int | None = None  # the robot whose set came out empty (None: no feasible assignment)
 
 
 class MultiRobotTracker:
@@ -115,6 +116,20 @@ class MultiRobotTracker:
         markers = list(self._markers)
         markers[r] = initial
         self._markers = tuple(markers)
+
+    def restore(self, state: MultiRobotState) -> None:
+        """Put back sets saved from ``state`` (a late fold-in that did not work out)."""
+        self._markers = tuple(state.markers)
+
+    def intersect_markers(self, sets: Sequence[ConvexPolygon], cause: str) -> MultiRobotStatus:
+        """Intersect every robot's set with another outer set of it; on an empty one, report
+        and leave the sets as they were."""
+        new = tuple(p & q for p, q in zip(self._markers, sets, strict=True))
+        for r, p in enumerate(new):
+            if p.is_empty:
+                return MultiRobotStatus(False, f"robot {self.bodies[r].name}", cause, robot=r)
+        self._markers = new
+        return MultiRobotStatus(True)
 
     def predict(self, dt_s: float) -> None:
         """Each bar moves at most its own v_max * dt (Sec. 6.5, per body)."""
@@ -177,6 +192,6 @@ class MultiRobotTracker:
                 parts.append(markers[r] & (sensor.position + sector))
             new = hull_of(parts)
             if new.is_empty:
-                return MultiRobotStatus(False, f"robot {self.bodies[r].name}", f"sensor {i}'s detections")
+                return MultiRobotStatus(False, f"robot {self.bodies[r].name}", f"sensor {i}'s detections", robot=r)
             markers[r] = new.simplify_outer(self.max_vertices) if len(new) > self.max_vertices else new
         return corr.survivors

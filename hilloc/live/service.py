@@ -44,7 +44,7 @@ from hilloc.live.recording import (
     read_recording,
 )
 from hilloc.perception.bar_detector import DetectorConfig
-from hilloc.simulation.scene import Scene
+from hilloc.simulation.scene import Scene, robot_paths
 from hilloc.simulation.world import Pose2D
 from hilloc.transport.readers import open_readers
 
@@ -299,6 +299,15 @@ class Session:
         return s
 
 
+def session_type(hardware: Hardware) -> type[Session]:
+    """``Session``, or with ``[[robots]]`` the several robots' one (hilloc/live/multi_robot.py)."""
+    if not hardware.robots:
+        return Session
+    from hilloc.live.multi_robot import MultiRobotSession
+
+    return MultiRobotSession
+
+
 def run_live(
     hardware: Hardware,
     calibration: Calibration,
@@ -326,7 +335,8 @@ def run_live(
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
     recorder = RecordingWriter(recordings / f"{session}.mcap")
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
-    live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
+    live = session_type(hardware)(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer,
+                                  detector)  # fmt: skip
     live.console = out
     readers = open_readers(hardware, transport, sim_nodes=sim)  # USB devices or their Zenoh nodes
     lidars, natnet = readers.lidars, readers.natnet
@@ -384,6 +394,9 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
     """Emulators for every configured device, at the calibrated poses; the hardware with
     their addresses in place of the lab's."""
     scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
+    if hardware.robots:  # several robots: each in its region, each a rigid body of its own
+        paths = robot_paths(len(hardware.robots))
+        scene = replace(scene, robot=paths[0], others=paths[1:])
     emulators = []
     lidars = []
     for k, h in enumerate(hardware.lidars):
@@ -394,7 +407,9 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
         url = emulator.start()
         emulators.append(emulator)
         lidars.append(replace(h, port=url, serial=serial.hex().upper()))
-    mocap = NatNetEmulator(scene, (EmulatedBody(hardware.natnet.robot_body, 1),), up_axis=hardware.natnet.up_axis)
+    bodies = tuple(EmulatedBody(r.name, k + 1, robot=k) for k, r in enumerate(hardware.robots))
+    mocap = NatNetEmulator(scene, bodies or (EmulatedBody(hardware.natnet.robot_body, 1),),
+                           up_axis=hardware.natnet.up_axis)  # fmt: skip
     address, port = mocap.start()
     emulators.append(mocap)
     natnet = replace(
@@ -429,7 +444,8 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
         recorder = RecordingWriter(out_log)
         extra = {k: v for k, v in config.items() if k not in ("format_version", "hardware_toml", "calibration_toml")}
         recorder.config(hardware_text, calibration_text, {**extra, "replayed_from": str(log)})
-    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector, offline=True)
+    session = session_type(hardware)(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector,
+                                     offline=True)  # fmt: skip
     recorded: list[dict] = []
     count = 0
     try:

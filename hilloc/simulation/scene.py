@@ -58,14 +58,23 @@ class Scene:
     bar_radius_m: float = 0.02
     robot_radius_m: float = lab.ROBOT_RADIUS_M
     clutter: tuple[Cylinder, ...] = ()
+    others: tuple[Trajectory, ...] = ()  # more robots, each with a bar like the first one's
 
     def bar_centre(self, t: float) -> tuple[float, float]:
         p = self.robot(t)
         return (p.x, p.y)
 
+    def robot_pose(self, k: int, t: float) -> Pose2D:
+        """Robot k's pose: 0 is ``robot``, k > 0 is ``others[k - 1]``."""
+        return self.robot(t) if k == 0 else self.others[k - 1](t)
+
     def cylinders(self, t: float) -> list[tuple[float, float, float]]:
-        """(x, y, radius) of every cylinder at time t, the marker bar first."""
+        """(x, y, radius) of every cylinder at time t, the marker bar first, then the other
+        robots' bars, then the clutter."""
         out = [(*self.bar_centre(t), self.bar_radius_m)]
+        for path in self.others:
+            p = path(t)
+            out.append((p.x, p.y, self.bar_radius_m))
         for c in self.clutter:
             p = c.path(t)
             out.append((p.x, p.y, c.radius_m))
@@ -98,6 +107,20 @@ class Scene:
                 if s > 0:
                     best = min(best, s)
         return best if best <= max_range_m else math.inf
+
+
+#: Where the emulated lab's robots drive: (centre, half size) of each one's path; the first is
+#: the default robot's (``Scene.robot``), the others keep clear of it and of the lidars.
+ROBOT_REGIONS = (((0.15, -0.65), (0.35, 0.25)), ((1.5, -0.3), (0.3, 0.2)), ((-1.3, -0.4), (0.3, 0.2)),
+                 ((0.2, -2.0), (0.3, 0.2)), ((0.2, 1.0), (0.3, 0.2)), ((1.6, -1.6), (0.3, 0.2)),
+                 ((-1.3, -1.8), (0.3, 0.2)), ((1.6, 0.9), (0.3, 0.2)))  # fmt: skip
+
+
+def robot_paths(n: int, max_speed_mps: float = lab.MAX_SPEED_MPS) -> tuple[Trajectory, ...]:
+    """Paths of ``n`` robots (at most ``len(ROBOT_REGIONS)``), each in its own region."""
+    if not 1 <= n <= len(ROBOT_REGIONS):
+        raise ValueError(f"robots: expected 1 to {len(ROBOT_REGIONS)}, got {n}")
+    return tuple(lissajous(c, h, max_speed_mps, period_s=60.0 + 9 * k) for k, (c, h) in enumerate(ROBOT_REGIONS[:n]))
 
 
 def walking_person(start: tuple[float, float], end: tuple[float, float], period_s: float = 20.0) -> Cylinder:

@@ -103,13 +103,16 @@ def lidar_node(hardware: Hardware, lidar_id: str, transport: TransportConfig, po
 
 
 def natnet_node(hardware: Hardware, transport: TransportConfig, server: tuple[str, int] | None = None,
-                local_address: str | None = None, clock: NodeClock | None = None):  # fmt: skip
-    """The reader, key and clock key of the motion-capture node."""
+                local_address: str | None = None, bodies: tuple[str, ...] = (),
+                clock: NodeClock | None = None):  # fmt: skip
+    """The reader, key and clock key of the motion-capture node; ``bodies``: the rigid bodies
+    to publish (default: the hardware file's robots)."""
     from hilloc.devices.natnet.reader import NatNetReader
+    from hilloc.transport.readers import rigid_bodies
 
     nn = hardware.natnet
     clock = clock or NodeClock()
-    reader = NatNetReader(server or (nn.server, nn.command_port), (nn.robot_body,), up_axis=nn.up_axis,
+    reader = NatNetReader(server or (nn.server, nn.command_port), bodies or rigid_bodies(hardware), up_axis=nn.up_axis,
                           local_address=local_address or nn.local_address,
                           multicast_group=None if server else nn.multicast_group, clock=clock.clock)  # fmt: skip
     lab = transport.lab_id
@@ -159,6 +162,8 @@ def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Pat
     """One node process per device of ``hardware`` (whose ports and NatNet server are the
     emulators' addresses), publishing for ``transport.lab_id`` to ``transport``'s endpoints;
     by lidar id (``natnet`` for the motion-capture node)."""
+    from hilloc.transport.readers import rigid_bodies
+
     path = Path(hardware.path).resolve()
     nodes = {}
     for h in hardware.lidars:
@@ -168,5 +173,7 @@ def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Pat
     nn = hardware.natnet
     extra = ["--server", f"{nn.server}:{nn.command_port}"] + (["--local-address", nn.local_address]
                                                               if nn.local_address else [])  # fmt: skip
+    for body in rigid_bodies(hardware):
+        extra += ["--body", body]
     nodes["natnet"] = spawn("natnet", path, transport, *extra, log=log_dir / "node-natnet.log" if log_dir else None)
     return nodes

@@ -307,7 +307,7 @@ def open_readers(hardware: Hardware, transport: str = "usb", transport_config: T
             for h in hardware.lidars
         ]
         natnet = NatNetReader(
-            (hardware.natnet.server, hardware.natnet.command_port), (hardware.natnet.robot_body,),
+            (hardware.natnet.server, hardware.natnet.command_port), rigid_bodies(hardware),
             up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
             multicast_group=hardware.natnet.multicast_group,
         ).start()  # fmt: skip
@@ -333,6 +333,11 @@ def open_readers(hardware: Hardware, transport: str = "usb", transport_config: T
     lidars = [RemoteReader(session, config, "lidar", h.lidar_id, clock=clock).start() for h in hardware.lidars]
     natnet = RemoteReader(session, config, "mocap", queue_size=256, clock=clock).start()
     return Readers(lidars, natnet, session, gatekeeper, nodes, _closers=[watcher.undeclare])
+
+
+def rigid_bodies(hardware: Hardware) -> tuple[str, ...]:
+    """The rigid bodies the ground truth needs: every ``[[robots]]`` one, else ``natnet.robot_body``."""
+    return tuple(r.name for r in hardware.robots) or (hardware.natnet.robot_body,)
 
 
 SIM_LAB_ID = "sim"

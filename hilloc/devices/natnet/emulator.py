@@ -34,6 +34,7 @@ class EmulatedBody:
     name: str
     body_id: int
     height_m: float = 0.25
+    robot: int = 0  # which of the scene's robots it is on (``Scene.robot_pose``)
 
 
 def motive_pose(x: float, y: float, heading: float, height: float, up_axis: str) -> tuple[tuple, tuple]:
@@ -136,9 +137,10 @@ class NatNetEmulator:
     def frame(self, number: int, t: float, scene_time: float | None = None) -> n.FrameOfData:
         """The frame at server time t (seconds since start); the scene is sampled at
         ``scene_time`` (the emulators' shared clock; default t)."""
-        pose = self.scene.robot(t if scene_time is None else scene_time)
+        at = t if scene_time is None else scene_time
         bodies = []
         for b in self.bodies:
+            pose = self.scene.robot_pose(b.robot, at) if b.robot else self.scene.robot(at)
             position, orientation = motive_pose(pose.x, pose.y, pose.heading, b.height_m, self.up_axis)
             bodies.append(n.RigidBody(b.body_id, position, orientation, 0.0002, 1))
         ticks = int(t * CLOCK_FREQUENCY_HZ)
