@@ -24,8 +24,8 @@ pytest.importorskip("rerun")
 ROOT = Path(__file__).resolve().parents[1]
 HARDWARE = ROOT / "hardware" / "lab.toml"
 CALIBRATION = ROOT / "calibration" / "lab.toml"
-DURATION_S = 16.0
-KILL_AT_S, DOWN_FOR_S = 7.0, 2.0
+DURATION_S = 20.0
+KILL_AT_S, DOWN_FOR_S = 8.0, 2.0
 
 
 def intruder(endpoint: str, stop: threading.Event) -> None:
