@@ -101,7 +101,7 @@ def _node(args: argparse.Namespace) -> int:
             raise ConfigError(f"--lab: expected an id of letters, digits, '_' or '-', got {args.lab!r}")
         transport = node.node_transport(hardware, args.lab, args.listen, args.connect)
         if args.device == "lidar":
-            device = node.lidar_node(hardware, args.id, transport, args.port, args.serial)
+            device = node.lidar_node(hardware, args.id, transport, args.port, args.serial, args.detect)
         else:
             server = None
             if args.server:
@@ -373,6 +373,8 @@ def build_parser() -> argparse.ArgumentParser:
     node_lidar.add_argument("--id", required=True, help="the lidar's id in the hardware file")
     node_lidar.add_argument("--port", default=None, help="device path or pyserial URL (default: the hardware file's)")
     node_lidar.add_argument("--serial", default=None, help="expected serial (default: the hardware file's)")
+    node_lidar.add_argument("--detect", action="store_true",
+                            help="detect the bars here and publish the detections instead of the scans")  # fmt: skip
     node_natnet = node_devices.add_parser("natnet", help="publish OptiTrack frames")
     node_natnet.add_argument("--server", default=None, metavar="HOST:PORT",
                              help="Motive's command address (default: the hardware file's)")  # fmt: skip

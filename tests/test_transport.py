@@ -117,3 +117,24 @@ def test_a_node_refuses_a_lidar_the_hardware_file_does_not_list(capsys):
     assert code == 2 and "no lidar 'lidar9'; configured: lidar1, lidar2, lidar3" in err
     code = main(["node", "natnet", "--hardware", str(HARDWARE)])
     assert code == 2 and "give --lab and --connect, or a [transport] table" in capsys.readouterr().err
+
+
+def test_detections_carry_their_bound_on_disk_and_into_the_slack():
+    from hilloc.live.pipeline import LabPipeline
+    from hilloc.live.recording import detections_message, detections_topic
+    from hilloc.perception.bar_detector import BarDetection
+
+    found = [BarDetection("lidar1", 0.3, 2.0, 5.0, 4, 0.001), BarDetection("lidar1", 0.4, 2.2, 5.0, 4)]
+    message = detections_message("lidar1", 5.0, found)
+    assert "time_bound_s" in message["detections"][0] and "time_bound_s" not in message["detections"][1]
+    _, _, back = decode_message(detections_topic("lidar1"), encode_message(message), "wire")
+    assert back == found
+    hardware = load_hardware(HARDWARE)
+    calibration = load_calibration(CALIBRATION, hardware)
+    pipeline = LabPipeline(hardware, calibration)
+    seen = []
+    update = pipeline.localizer.update
+    pipeline.localizer.update = lambda measurement: seen.append(measurement) or update(measurement)
+    pipeline.fold("lidar1", found)
+    # The batch's largest bound for every detection of it: v_max * 1 ms, rounded up.
+    assert all(F(d.motion_slack_m) >= F(calibration.max_speed_mps) * F(0.001) for d in seen[0][0])

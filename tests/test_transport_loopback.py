@@ -113,3 +113,42 @@ def test_the_same_lab_read_directly_contains_the_truth_too(zenoh_run, tmp_path):
                       session="direct", sim=True)  # fmt: skip
     for s in (direct, zenoh_summary):
         assert s.checked > 0 and s.marker_contained == s.checked and s.body_contained == s.checked
+
+
+def test_a_detecting_node_publishes_detections_on_its_own_clock(tmp_path):
+    """`hilloc node lidar --detect` against one emulated lidar: the service's reader hands on
+    (lidar id, time, detections) on its clock, each detection with its clock bound."""
+    from hilloc.live.service import start_emulators
+    from hilloc.transport.node import spawn
+    from hilloc.transport.readers import RemoteReader, sim_transport
+    from hilloc.transport.zenoh_bus import open_session
+
+    hardware = load_hardware(HARDWARE)
+    calibration = load_calibration(CALIBRATION, hardware)
+    devices, emulators = start_emulators(hardware, calibration)
+    transport = sim_transport(free_loopback_endpoint())
+    session = open_session(transport)
+    lidar = devices.lidars[0]
+    node = spawn("lidar", HARDWARE, replace(transport, listen=(), connect=transport.listen), "--id", lidar.lidar_id,
+                 "--port", lidar.port, "--detect", log=tmp_path / "node.log")  # fmt: skip
+    reader = RemoteReader(session, transport, "lidar", lidar.lidar_id).start()
+    try:
+        deadline = time.monotonic() + 30
+        batches = []
+        while len(batches) < 3 and time.monotonic() < deadline:
+            try:
+                batches.append(reader.frames.get(timeout=0.5))
+            except Exception:  # noqa: BLE001 - queue.Empty: keep waiting
+                continue
+    finally:
+        reader.stop()
+        node.terminate()
+        node.wait(timeout=10)
+        session.close()
+        for emulator in emulators:
+            emulator.close()
+    assert len(batches) == 3, (tmp_path / "node.log").read_text()
+    now = time.monotonic()
+    for lidar_id, time_s, detections in batches:
+        assert lidar_id == "lidar1" and now - 30 < time_s <= now
+        assert detections and all(0 < d.time_bound_s <= 0.005 and d.time_s <= time_s + 0.005 for d in detections)

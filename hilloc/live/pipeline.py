@@ -128,7 +128,8 @@ class LabPipeline:
         if lidar_id not in self.lidar_index:
             raise ValueError(f"detections from unknown lidar {lidar_id!r}; configured: {sorted(self.lidar_index)}")
         offset = self.calibration.lidar(lidar_id).clock_offset_s
-        return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections))
+        bound = max((d.time_bound_s for d in detections), default=0.0)
+        return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections), bound)
 
     def _fold(
         self, lidar_id: str, detections: tuple[BarDetection, ...], time_bound_s: float = 0.0

@@ -71,7 +71,8 @@ def detections_message(lidar_id: str, time_s: float, detections: list[BarDetecti
     return {
         "lidar_id": lidar_id, "time_s": time_s,
         "detections": [{"bearing_rad": d.bearing_rad, "range_m": d.range_m, "time_s": d.time_s,
-                        "samples": d.samples} for d in detections],
+                        "samples": d.samples, **({"time_bound_s": d.time_bound_s} if d.time_bound_s else {})}
+                       for d in detections],
     }  # fmt: skip
 
 
@@ -313,7 +314,8 @@ def _detections(m: dict, where: str) -> tuple[str, float, list[BarDetection]]:
     for k, d in enumerate(_objects(m, "detections", where)):
         at = f"{where}: detections[{k}]"
         found.append(BarDetection(lidar_id, _number(d, "bearing_rad", at), _number(d, "range_m", at),
-                                  _number(d, "time_s", at), _integer(d, "samples", at, low=1)))  # fmt: skip
+                                  _number(d, "time_s", at), _integer(d, "samples", at, low=1),
+                                  _bound(d, "time_bound_s", at)))  # fmt: skip
     return lidar_id, _number(m, "time_s", where), found
 
 

@@ -358,7 +358,10 @@ def run_live(
                 except queue.Empty:
                     continue
                 busy = True
-                live.scan(scan, arrived=scan.t_end_s)
+                if isinstance(scan, LidarScan):
+                    live.scan(scan, arrived=scan.t_end_s)
+                else:  # (lidar id, time, detections) from a `hilloc node lidar --detect`
+                    live.detections(*scan)
             now = time.monotonic()
             if unplug and not unplugged and now - start >= unplug[1]:
                 if not readers.unplug(unplug[0], unplug[2]):  # over Zenoh: its node is killed instead

@@ -47,6 +47,7 @@ class BarDetection:
     range_m: float
     time_s: float
     samples: int
+    time_bound_s: float = 0.0  # how far time_s may be off: a remote node's clock bound (hilloc/transport/)
 
     def as_detection(self) -> Detection:
         return Detection(self.bearing_rad, self.range_m)

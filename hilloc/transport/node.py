@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TextIO
 
 from hilloc.config import Hardware, TransportConfig
-from hilloc.live.recording import encode_message, mocap_message, scan_message
+from hilloc.live.recording import detections_message, encode_message, mocap_message, scan_message
 from hilloc.transport import keys
 from hilloc.transport.zenoh_bus import open_session
 
@@ -74,7 +74,10 @@ def publish(reader, key: str, clock_key: str, to_message, transport: TransportCo
                 frame = reader.frames.get(timeout=0.1)
             except queue.Empty:
                 continue
-            publisher.put(encode_message(to_message(frame)), attachment=attachment)
+            message = to_message(frame)
+            if message is None:
+                continue
+            publisher.put(encode_message(message), attachment=attachment)
             published += 1
         queryable.undeclare()
         publisher.undeclare()
@@ -86,9 +89,30 @@ def publish(reader, key: str, clock_key: str, to_message, transport: TransportCo
     return published
 
 
+class NodeDetector:
+    """``--detect``: a scan to its detections message, on the node; the background is learned
+    from the first scans first (nothing is published meanwhile), as the service would."""
+
+    def __init__(self, bar_radius_m: float, background_scans: int = 10) -> None:
+        from hilloc.perception.bar_detector import BackgroundModel, DetectorConfig
+
+        self.config = DetectorConfig(bar_radius_m=bar_radius_m)
+        self.background = BackgroundModel(self.config.bins)
+        self.background_scans = background_scans
+
+    def __call__(self, scan) -> dict | None:
+        from hilloc.perception.bar_detector import detect_bars
+
+        if self.background.scans_learned < self.background_scans:
+            self.background.learn(scan)
+            return None
+        return detections_message(scan.lidar_id, scan.t_end_s, detect_bars(scan, self.background, self.config))
+
+
 def lidar_node(hardware: Hardware, lidar_id: str, transport: TransportConfig, port: str | None = None,
-               serial: str | None = None, clock: NodeClock | None = None):  # fmt: skip
-    """The reader, key and clock key of the node for one configured lidar."""
+               serial: str | None = None, detect: bool = False, clock: NodeClock | None = None):  # fmt: skip
+    """The reader, key and clock key of the node for one configured lidar; ``detect``: publish
+    its detections instead of its scans."""
     from hilloc.devices.rplidar.reader import RPLidarReader
 
     ids = [h.lidar_id for h in hardware.lidars]
@@ -99,7 +123,10 @@ def lidar_node(hardware: Hardware, lidar_id: str, transport: TransportConfig, po
     reader = RPLidarReader(lidar_id, port or h.port, expected_serial=serial or h.serial, scan_mode=h.scan_mode,
                            timeout_s=1.0, clock=clock.clock)  # fmt: skip
     lab = transport.lab_id
-    return reader, keys.scan_key(lab, lidar_id), keys.clock_key(lab, f"lidar/{lidar_id}"), scan_message, clock
+    clock_key = keys.clock_key(lab, f"lidar/{lidar_id}")
+    if detect:
+        return reader, keys.detections_key(lab, lidar_id), clock_key, NodeDetector(hardware.bar_radius_m), clock
+    return reader, keys.scan_key(lab, lidar_id), clock_key, scan_message, clock
 
 
 def natnet_node(hardware: Hardware, transport: TransportConfig, server: tuple[str, int] | None = None,
@@ -158,7 +185,8 @@ def spawn(kind: str, hardware_path: Path, transport: TransportConfig, *extra: st
         return subprocess.Popen([*args, *extra], stdout=f, stderr=subprocess.STDOUT)
 
 
-def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Path | None = None) -> dict:
+def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Path | None = None,
+                    detect: bool = False) -> dict:  # fmt: skip
     """One node process per device of ``hardware`` (whose ports and NatNet server are the
     emulators' addresses), publishing for ``transport.lab_id`` to ``transport``'s endpoints;
     by lidar id (``natnet`` for the motion-capture node)."""
@@ -168,6 +196,7 @@ def spawn_lab_nodes(hardware: Hardware, transport: TransportConfig, log_dir: Pat
     nodes = {}
     for h in hardware.lidars:
         extra = ["--id", h.lidar_id, "--port", h.port] + (["--serial", h.serial] if h.serial else [])
+        extra += ["--detect"] if detect else []
         log = log_dir / f"node-{h.lidar_id}.log" if log_dir else None
         nodes[h.lidar_id] = spawn("lidar", path, transport, *extra, log=log)
     nn = hardware.natnet

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field, replace
 from hilloc.config import Hardware, TransportConfig
 from hilloc.devices.threaded import DeviceReader
 from hilloc.frames import LidarScan, MocapFrame
-from hilloc.live.recording import MOCAP_TOPIC, RecordingError, decode_message, scan_topic
+from hilloc.live.recording import MOCAP_TOPIC, RecordingError, decode_message, detections_topic, scan_topic
+from hilloc.perception.bar_detector import BarDetection
 from hilloc.transport import keys
 from hilloc.transport.clock import ClockExchange, ClockOffset
 
@@ -80,12 +81,14 @@ class RemoteReader(DeviceReader):
         self.clock = clock
         self.offset = ClockOffset(transport.clock_drift_ppm)
         self._clock_id: str | None = None
-        self._inbox: queue.Queue[tuple[bytes, str | None]] = queue.Queue(maxsize=max(queue_size, 16))
+        # A lidar's node publishes its scans, or with --detect its detections: both are taken.
+        self.detections_key = keys.detections_key(lab, device_id) if kind == "lidar" else None
+        self._inbox: queue.Queue[tuple[bool, bytes, str | None]] = queue.Queue(maxsize=max(queue_size, 16))
 
-    def _arrive(self, sample) -> None:
+    def _arrive(self, sample, detections: bool = False) -> None:
         """Zenoh's callback thread: hand the bytes over, never block it."""
         attachment = sample.attachment.to_bytes().decode(errors="replace") if sample.attachment else None
-        item = (sample.payload.to_bytes(), attachment)
+        item = (detections, sample.payload.to_bytes(), attachment)
         try:
             self._inbox.put_nowait(item)
         except queue.Full:
@@ -95,11 +98,15 @@ class RemoteReader(DeviceReader):
             self._count(frames_dropped=1)
 
     def _connect_and_read(self) -> None:
-        subscriber = self.session.declare_subscriber(self.key, self._arrive)
+        subscribers = [self.session.declare_subscriber(self.key, self._arrive)]
+        if self.detections_key:
+            subscribers.append(self.session.declare_subscriber(self.detections_key,
+                                                               lambda s: self._arrive(s, detections=True)))  # fmt: skip
         try:
             self._read()
         finally:
-            subscriber.undeclare()
+            for subscriber in subscribers:
+                subscriber.undeclare()
 
     def _read(self) -> None:
         last_sample = self.clock()
@@ -111,7 +118,7 @@ class RemoteReader(DeviceReader):
                 last_sync = now
                 self._synchronize()
             try:
-                payload, clock_id = self._inbox.get(timeout=0.05)
+                detections, payload, clock_id = self._inbox.get(timeout=0.05)
             except queue.Empty:
                 if connected and self.clock() - last_sample > self.transport.node_timeout_s:
                     connected = False
@@ -128,7 +135,7 @@ class RemoteReader(DeviceReader):
                 if clock_id != self._clock_id:
                     self._count(unsynchronized=1)
                     continue
-            frame = self._decode(payload)
+            frame = self._decode_detections(payload) if detections else self._decode(payload)
             if frame is not None:
                 self._count(frames=1, frames_dropped=int(self._put_newest(frame)))
 
@@ -166,6 +173,26 @@ class RemoteReader(DeviceReader):
             self.offset.add(exchange)
         middle = (self.offset.low_s + self.offset.high_s) / 2
         self._count(clock_exchanges=1, clock_offset_s=middle, clock_bound_s=self.offset.bound_s(), clock_id=clock_id)
+
+    def _decode_detections(self, payload: bytes) -> tuple[str, float, list[BarDetection]] | None:
+        """A detections message as ``Session.detections`` takes it, each detection's time on
+        the local clock with its bound (``BarDetection.time_bound_s``)."""
+        try:
+            lidar_id, time_s, found = decode_message(detections_topic(self.lidar_id), payload, self.detections_key)
+        except RecordingError as e:
+            self._count(refused=1, last_error=str(e)[:200])
+            return None
+        if lidar_id != self.lidar_id:
+            self._count(refused=1, last_error=f"{self.detections_key}: detections of lidar {lidar_id!r}")
+            return None
+        moved = []
+        for d in found:
+            local = self.offset.to_local(d.time_s)
+            if local.bound_s > self.transport.max_clock_bound_s:
+                self._count(unsynchronized=1)
+                return None
+            moved.append(replace(d, time_s=local.time_s, time_bound_s=local.bound_s))
+        return lidar_id, self.offset.to_local(time_s).time_s, moved
 
     def _decode(self, payload: bytes) -> LidarScan | MocapFrame | None:
         try:
