@@ -74,16 +74,25 @@ def _live(args: argparse.Namespace) -> int:
             from hilloc.live.multi_robot import with_sim_robots
 
             hardware, hardware_text = with_sim_robots(hardware, hardware_text, args.sim_robots)
+        if args.transport == "zenoh" and not args.sim and hardware.transport is None:
+            raise ConfigError(f"{hardware.path}: transport: missing; --transport zenoh needs a [transport] table "
+                              "with the endpoints of the nodes (or try --sim)")  # fmt: skip
     except ConfigError as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
+    from hilloc.transport.zenoh_bus import TransportError
+
     viewer = args.viewer or _default_viewer()
-    summary = run_live(
-        hardware, calibration, hardware_text, Path(args.calibration).read_text(),
-        Path(args.recordings), args.duration, session=args.session,
-        viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
-        transport=args.transport,
-    )  # fmt: skip
+    try:
+        summary = run_live(
+            hardware, calibration, hardware_text, Path(args.calibration).read_text(),
+            Path(args.recordings), args.duration, session=args.session,
+            viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
+            transport=args.transport,
+        )  # fmt: skip
+    except TransportError as e:
+        print(f"hilloc: {e}", file=sys.stderr)
+        return 2
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
 

@@ -138,3 +138,9 @@ def test_detections_carry_their_bound_on_disk_and_into_the_slack():
     pipeline.fold("lidar1", found)
     # The batch's largest bound for every detection of it: v_max * 1 ms, rounded up.
     assert all(F(d.motion_slack_m) >= F(calibration.max_speed_mps) * F(0.001) for d in seen[0][0])
+
+
+def test_live_over_zenoh_without_a_transport_table_says_so(capsys, tmp_path):
+    code = main(["live", "--transport", "zenoh", "--duration", "1", "--hardware", str(HARDWARE),
+                 "--recordings", str(tmp_path)])  # fmt: skip
+    assert code == 2 and "transport: missing; --transport zenoh needs a [transport] table" in capsys.readouterr().err
