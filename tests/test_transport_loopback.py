@@ -134,8 +134,8 @@ def test_a_detecting_node_publishes_detections_on_its_own_clock(tmp_path):
     reader = RemoteReader(session, transport, "lidar", lidar.lidar_id).start()
     try:
         deadline = time.monotonic() + 30
-        batches = []
-        while len(batches) < 3 and time.monotonic() < deadline:
+        batches = []  # a scan may hold no candidate (then an empty list): wait for three that do
+        while sum(bool(b[2]) for b in batches) < 3 and time.monotonic() < deadline:
             try:
                 batches.append(reader.frames.get(timeout=0.5))
             except Exception:  # noqa: BLE001 - queue.Empty: keep waiting
@@ -147,8 +147,8 @@ def test_a_detecting_node_publishes_detections_on_its_own_clock(tmp_path):
         session.close()
         for emulator in emulators:
             emulator.close()
-    assert len(batches) == 3, (tmp_path / "node.log").read_text()
+    assert sum(bool(b[2]) for b in batches) == 3, (tmp_path / "node.log").read_text()
     now = time.monotonic()
     for lidar_id, time_s, detections in batches:
         assert lidar_id == "lidar1" and now - 30 < time_s <= now
-        assert detections and all(0 < d.time_bound_s <= 0.005 and d.time_s <= time_s + 0.005 for d in detections)
+        assert all(0 < d.time_bound_s <= 0.005 and d.time_s <= time_s + 0.005 for d in detections)
