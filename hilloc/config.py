@@ -40,6 +40,96 @@ class NatNetHardware:
 
 
 @dataclass(frozen=True)
+class TransportConfig:
+    """``[transport]``: how ``--transport zenoh`` reaches nodes on other hosts (hilloc/transport/)."""
+
+    lab_id: str  # the <lab> of the key expressions hilloc/<lab>/...
+    listen: tuple[str, ...]  # Zenoh endpoints this host listens on, e.g. "tcp/0.0.0.0:7447"
+    connect: tuple[str, ...]  # Zenoh endpoints this host connects to, e.g. "tcp/10.0.0.2:7447"
+    multicast_scouting: bool = False
+    clock_drift_ppm: float = 100.0  # bound on how much faster one host's clock runs than another's
+    clock_sync_interval_s: float = 0.5
+    max_clock_bound_s: float = 0.005  # samples whose time is less certain than this are refused
+    node_timeout_s: float = 1.0  # a node silent for this long is reported gone
+
+
+@dataclass(frozen=True)
+class RobotHardware:
+    """``[[robots]]``: one of several robots tracked at once, each carrying a marker bar."""
+
+    name: str  # its rigid body in Motive (the ground truth)
+    radius_m: float
+    max_speed_mps: float | None  # None: the calibration's v_max
+    start: tuple[float, float, float, float] | None  # (xmin, ymin, xmax, ymax) it (re)starts in; None: the field
+
+
+ROBOT_KEYS = ("name", "radius_m", "max_speed_mps", "start")
+
+
+def _robots(root: _Fields, default_radius_m: float) -> tuple[RobotHardware, ...]:
+    if "robots" not in root.table:
+        return ()
+    robots = []
+    for f in root.tables("robots"):
+        for key in f.table:
+            if key not in ROBOT_KEYS:
+                raise ConfigError(f"{f.source}: {f.prefix}{key}: unknown key; expected one of {', '.join(ROBOT_KEYS)}")
+        name = f.text("name", expected="the robot's rigid body name in Motive")
+        if name in [r.name for r in robots]:
+            raise f.fail("name", "a rigid body not used by another robot", name)
+        start = f.get("start", None)
+        if start is not None and not (
+            isinstance(start, list) and len(start) == 4
+            and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in start)
+            and start[0] < start[2] and start[1] < start[3]
+        ):  # fmt: skip
+            raise f.fail("start", "a box [xmin_m, ymin_m, xmax_m, ymax_m] with xmin < xmax, ymin < ymax", start)
+        speed = f.get("max_speed_mps", None)
+        robots.append(RobotHardware(
+            name=name,
+            radius_m=f.number("radius_m", "a radius in metres >= 0", low=0, default=default_radius_m),
+            max_speed_mps=None if speed is None else f.number("max_speed_mps", "a speed in m/s > 0", low=0,
+                                                              low_open=True),
+            start=None if start is None else tuple(float(v) for v in start),
+        ))  # fmt: skip
+    return tuple(robots)
+
+
+TRANSPORT_KEYS = ("lab_id", "listen", "connect", "multicast_scouting", "clock_drift_ppm", "clock_sync_interval_s",
+                  "max_clock_bound_s", "node_timeout_s")  # fmt: skip
+_ENDPOINT = r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+"
+
+
+def _transport(root: _Fields) -> TransportConfig | None:
+    if "transport" not in root.table:
+        return None
+    t = root.table_of("transport")
+    for key in t.table:
+        if key not in TRANSPORT_KEYS:
+            raise ConfigError(f"{t.source}: {t.prefix}{key}: unknown key; expected one of {', '.join(TRANSPORT_KEYS)}")
+
+    def endpoints(key: str) -> tuple[str, ...]:
+        value = t.get(key, [], "a list of Zenoh endpoints")
+        if not isinstance(value, list) or not all(isinstance(v, str) and re.fullmatch(_ENDPOINT, v) for v in value):
+            raise t.fail(key, 'a list of Zenoh endpoints such as ["tcp/10.0.0.2:7447"]', value)
+        return tuple(value)
+
+    scouting = t.get("multicast_scouting", False, "true or false")
+    if not isinstance(scouting, bool):
+        raise t.fail("multicast_scouting", "true or false", scouting)
+    return TransportConfig(
+        lab_id=t.text("lab_id", pattern=r"[A-Za-z0-9_\-]+", expected="an id of letters, digits, '_' or '-'"),
+        listen=endpoints("listen"),
+        connect=endpoints("connect"),
+        multicast_scouting=scouting,
+        clock_drift_ppm=t.number("clock_drift_ppm", "a drift rate in ppm >= 0", low=0, default=100.0),
+        clock_sync_interval_s=t.number("clock_sync_interval_s", "seconds > 0", low=0, low_open=True, default=0.5),
+        max_clock_bound_s=t.number("max_clock_bound_s", "seconds > 0", low=0, low_open=True, default=0.005),
+        node_timeout_s=t.number("node_timeout_s", "seconds > 0", low=0, low_open=True, default=1.0),
+    )
+
+
+@dataclass(frozen=True)
 class Hardware:
     """What is plugged in where, and the geometry of the robot and the test field."""
 
@@ -50,6 +140,8 @@ class Hardware:
     bar_radius_m: float
     lidars: tuple[LidarHardware, ...]
     natnet: NatNetHardware
+    transport: TransportConfig | None = None  # the [transport] table, if there is one
+    robots: tuple[RobotHardware, ...] = ()  # [[robots]]: several robots at once (none: natnet.robot_body alone)
 
 
 @dataclass(frozen=True)
@@ -206,6 +298,8 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         bar_radius_m=robot.number("marker_bar_radius_m", "a radius in metres > 0", low=0, low_open=True),
         lidars=tuple(lidars),
         natnet=natnet,
+        transport=_transport(root),
+        robots=_robots(root, robot.number("radius_m", "a radius in metres >= 0", low=0)),
     )
 
 

@@ -73,6 +73,11 @@ def _elapsed_at_most(later_s: float, earlier_s: float) -> float:
     return max(0.0, math.nextafter(gap + slack, math.inf))
 
 
+def _plus(gap_s: float, bound_s: float) -> float:
+    """gap + bound, rounded up (the gap itself when there is no bound)."""
+    return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
+
+
 class LabPipeline:
     """Scans of the lab's lidars to guaranteed sets for its omnidirectional robot."""
 
@@ -139,7 +144,7 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         scan = self._corrected(scan)
-        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)))
+        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)), scan.time_bound_s)
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log
@@ -147,10 +152,15 @@ class LabPipeline:
         if lidar_id not in self.lidar_index:
             raise ValueError(f"detections from unknown lidar {lidar_id!r}; configured: {sorted(self.lidar_index)}")
         offset = self.calibration.lidar(lidar_id).clock_offset_s
-        return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections))
+        bound = max((d.time_bound_s for d in detections), default=0.0)
+        return self._fold(lidar_id, tuple(replace(d, time_s=d.time_s - offset) for d in detections), bound)
 
-    def _fold(self, lidar_id: str, detections: tuple[BarDetection, ...]) -> StepResult | None:
-        """Fold detections already on the OptiTrack clock."""
+    def _fold(
+        self, lidar_id: str, detections: tuple[BarDetection, ...], time_bound_s: float = 0.0
+    ) -> StepResult | None:
+        """Fold detections already on the OptiTrack clock, their times off by at most
+        ``time_bound_s`` (a remote node's clock bound: the marker may have moved v_max times
+        that much more; docs/soundness.md, "Sensors on other hosts")."""
         if not detections:
             return None
         # The sets are updated at the newest detection's time; an older one (clutter is in
@@ -161,7 +171,8 @@ class LabPipeline:
         self.steps += 1
         index = self.lidar_index[lidar_id]
         measurement = {index: [
-            replace(d.as_detection(), motion_slack_m=_moved_at_most(v_max, _elapsed_at_most(t, d.time_s)))
+            replace(d.as_detection(),
+                    motion_slack_m=_moved_at_most(v_max, _plus(_elapsed_at_most(t, d.time_s), time_bound_s)))
             for d in detections
         ]}  # fmt: skip
         self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])

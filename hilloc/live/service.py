@@ -29,9 +29,7 @@ import numpy as np
 
 from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
-from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
-from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.evaluation.containment import containment
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame
@@ -46,8 +44,9 @@ from hilloc.live.recording import (
     read_recording,
 )
 from hilloc.perception.bar_detector import DetectorConfig
-from hilloc.simulation.scene import Scene
+from hilloc.simulation.scene import Scene, robot_paths
 from hilloc.simulation.world import Pose2D
+from hilloc.transport.readers import open_readers
 
 #: Per-sample noise of the emulated lidars: an A1's order of magnitude, not the paper's
 #: detection-level bounds (which the calibration file carries for the estimator).
@@ -300,6 +299,15 @@ class Session:
         return s
 
 
+def session_type(hardware: Hardware) -> type[Session]:
+    """``Session``, or with ``[[robots]]`` the several robots' one (hilloc/live/multi_robot.py)."""
+    if not hardware.robots:
+        return Session
+    from hilloc.live.multi_robot import MultiRobotSession
+
+    return MultiRobotSession
+
+
 def run_live(
     hardware: Hardware,
     calibration: Calibration,
@@ -313,9 +321,11 @@ def run_live(
     unplug: tuple[str, float, float] | None = None,
     out=None,
     detector: DetectorConfig | None = None,
+    transport: str = "usb",
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
-    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
+    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run.
+    ``transport`` ``zenoh``: subscribe to the devices' nodes (with ``sim``, started here)."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
     emulators: list = []
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
@@ -325,17 +335,11 @@ def run_live(
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
     recorder = RecordingWriter(recordings / f"{session}.mcap")
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
-    live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
+    live = session_type(hardware)(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer,
+                                  detector)  # fmt: skip
     live.console = out
-    lidars = [
-        RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
-        for h in hardware.lidars
-    ]
-    natnet = NatNetReader(
-        (hardware.natnet.server, hardware.natnet.command_port), (hardware.natnet.robot_body,),
-        up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
-        multicast_group=hardware.natnet.multicast_group,
-    ).start()  # fmt: skip
+    readers = open_readers(hardware, transport, sim_nodes=sim)  # USB devices or their Zenoh nodes
+    lidars, natnet = readers.lidars, readers.natnet
     start = time.monotonic()
     unplugged = False
     last_health = start
@@ -354,10 +358,14 @@ def run_live(
                 except queue.Empty:
                     continue
                 busy = True
-                live.scan(scan, arrived=scan.t_end_s)
+                if isinstance(scan, LidarScan):
+                    live.scan(scan, arrived=scan.t_end_s)
+                else:  # (lidar id, time, detections) from a `hilloc node lidar --detect`
+                    live.detections(*scan)
             now = time.monotonic()
             if unplug and not unplugged and now - start >= unplug[1]:
-                emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
+                if not readers.unplug(unplug[0], unplug[2]):  # over Zenoh: its node is killed instead
+                    emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
                 unplugged = True
             if now - last_health >= 0.5:
                 last_health = now
@@ -373,15 +381,14 @@ def run_live(
     except KeyboardInterrupt:
         pass
     finally:
-        for reader in [*lidars, natnet]:
-            reader.stop()
+        readers.stop()
         for emulator in emulators:
             emulator.close()
         summary = live.close()
         summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
         summary.reader_errors["natnet"] = natnet.health().last_error
     if out:
-        for line in summary.lines():
+        for line in summary.lines() + readers.lines():
             out.write(line + "\n")
     return summary
 
@@ -390,6 +397,9 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
     """Emulators for every configured device, at the calibrated poses; the hardware with
     their addresses in place of the lab's."""
     scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
+    if hardware.robots:  # several robots: each in its region, each a rigid body of its own
+        paths = robot_paths(len(hardware.robots))
+        scene = replace(scene, robot=paths[0], others=paths[1:])
     emulators = []
     lidars = []
     for k, h in enumerate(hardware.lidars):
@@ -400,7 +410,9 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
         url = emulator.start()
         emulators.append(emulator)
         lidars.append(replace(h, port=url, serial=serial.hex().upper()))
-    mocap = NatNetEmulator(scene, (EmulatedBody(hardware.natnet.robot_body, 1),), up_axis=hardware.natnet.up_axis)
+    bodies = tuple(EmulatedBody(r.name, k + 1, robot=k) for k, r in enumerate(hardware.robots))
+    mocap = NatNetEmulator(scene, bodies or (EmulatedBody(hardware.natnet.robot_body, 1),),
+                           up_axis=hardware.natnet.up_axis)  # fmt: skip
     address, port = mocap.start()
     emulators.append(mocap)
     natnet = replace(
@@ -435,7 +447,8 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
         recorder = RecordingWriter(out_log)
         extra = {k: v for k, v in config.items() if k not in ("format_version", "hardware_toml", "calibration_toml")}
         recorder.config(hardware_text, calibration_text, {**extra, "replayed_from": str(log)})
-    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector, offline=True)
+    session = session_type(hardware)(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector,
+                                     offline=True)  # fmt: skip
     recorded: list[dict] = []
     count = 0
     try:
