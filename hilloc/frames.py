@@ -19,7 +19,9 @@ import numpy as np
 
 @dataclass(frozen=True)
 class LidarScan:
-    """One full revolution of one lidar, invalid samples (distance 0) already dropped."""
+    """One full revolution of one lidar, invalid samples (distance 0) already dropped; or,
+    streamed as the samples arrive, a *sector* of one (``ends_revolution``: False until the
+    sector that closes its revolution)."""
 
     lidar_id: str
     serial: str
@@ -30,6 +32,7 @@ class LidarScan:
     ranges_m: np.ndarray
     quality: np.ndarray
     sample_times_s: np.ndarray
+    ends_revolution: bool = True
 
     def __len__(self) -> int:
         return int(self.angles_rad.shape[0])

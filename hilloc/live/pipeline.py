@@ -14,6 +14,26 @@ where the marker was then; update that with the detection; grow it again by v_ma
 and intersect with the current set. Nothing is reordered and nothing is dropped unless it
 is older than ``max_lag_s`` (counted).
 
+Streaming (``stream``): the samples are taken as they arrive, in sectors of a revolution,
+and a ``SweepDetector`` closes each cluster as soon as the sweep has passed it. "The bar is
+among the candidates" is then assumed per *sector* instead of per scan:
+
+    The marker's sector of a lidar is the set of bearings (lidar frame) under which the
+    marker can appear: from the lidar's position set to the marker set, less the lidar's
+    heading arc, widened by the bearing bound. Each time the sweep passes a marker's
+    sector, if the detector closed candidates there, the bar is among them.
+
+It is implied by the scan-wise assumption whenever the sets hold the truth (the bar is in
+its sector, so "among the scan's candidates" is "among the sector's"), and asks nothing
+when the sector had no candidate, so a sector-wise update never contains less than the
+scan-wise one. A closed cluster is kept for its sector only if it can be the marker: its
+bearing arc (alpha + L_theta +- e_a, at its own time) meets the bearings from L_xy to the
+marker set grown by v_max times the time between the sets and the cluster; else it is
+provably clutter and dropped (counted as ``outside_sector``). The kept ones are folded in
+together, each at its own time, once the sweep is past the sector's far end (and no open
+cluster reaches into it). While the sector is half the circle or more (e.g. the set is the
+whole field), the window is a full revolution of the sweep instead, as scan-wise.
+
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
 marker set starts over from the test field (counted as a re-initialisation).
 """
@@ -21,7 +41,7 @@ marker set starts over from the test field (counted as a re-initialisation).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from hilloc.config import Calibration, Hardware
 from hilloc.estimators import (
@@ -35,8 +55,9 @@ from hilloc.estimators import (
     StepStatus,
 )
 from hilloc.frames import LidarScan
-from hilloc.geometry import Arc, ConvexPolygon
+from hilloc.geometry import Arc, ConvexPolygon, Interval, bearing_range, hull_of_arcs
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
+from hilloc.perception.sweep import SAMPLE_SPACING_RAD, SweepDetector
 
 
 @dataclass(frozen=True)
@@ -51,11 +72,22 @@ class StepResult:
     late_by_s: float  # > 0: the detections were older than the sets
     reinitialized: bool
     state: LocalizerState
+    newest_sample_s: float  # the newest sample of the newest detection (its time_s if not known)
 
 
 def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
     """v_max * dt, rounded up (0 for dt = 0)."""
     return math.nextafter(v_max_mps * dt_s, math.inf) if dt_s > 0 else 0.0
+
+
+@dataclass
+class _Sweep:
+    """A lidar's streaming state: its detector, the candidates waiting for the sweep to pass
+    the markers' sector, and where (in swept radians) the current full-revolution window began."""
+
+    detector: SweepDetector
+    pending: list[BarDetection] = field(default_factory=list)
+    window_start_rad: float = 0.0
 
 
 class LabPipeline:
@@ -104,7 +136,10 @@ class LabPipeline:
         self.reinitializations = 0
         self.late_updates = 0
         self.too_late = 0
+        self.outside_sector = 0
         self.empty_events: list[StepStatus] = []
+        self._sweeps = {h.lidar_id: _Sweep(SweepDetector(h.lidar_id, self.backgrounds[h.lidar_id], self.detector))
+                        for h in hardware.lidars}  # fmt: skip
 
     def process(self, scan: LidarScan) -> StepResult | None:
         """Fold one scan in; None while that lidar's background is still being learned."""
@@ -116,6 +151,68 @@ class LabPipeline:
             return None
         scan = self._corrected(scan)
         return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)))
+
+    def stream(self, scan: LidarScan) -> StepResult | None:
+        """Fold in the next samples of a lidar (a sector of a revolution, or a whole one),
+        sector-wise (see the module doc); None while learning or when no sector was passed."""
+        if scan.lidar_id not in self.lidar_index:
+            raise ValueError(f"scan from unknown lidar {scan.lidar_id!r}; configured: {sorted(self.lidar_index)}")
+        background = self.backgrounds[scan.lidar_id]
+        if background.scans_learned < self.background_scans:
+            background.learn(self._corrected(scan))
+            return None
+        sweep = self._sweeps[scan.lidar_id]
+        for detection in sweep.detector.feed(self._corrected(scan)):
+            if self._may_be_marker(scan.lidar_id, detection):
+                sweep.pending.append(detection)
+            else:
+                self.outside_sector += 1
+        if not self._sector_passed(scan.lidar_id, sweep):
+            return None
+        group, sweep.pending = tuple(sweep.pending), []
+        sweep.window_start_rad = sweep.detector.swept_rad
+        return self._fold(scan.lidar_id, group)
+
+    def _grown_markers(self, time_s: float) -> tuple[ConvexPolygon, ...]:
+        """The marker sets grown to hold the markers at ``time_s`` (before or after the sets' time)."""
+        state = self.localizer.state
+        if self.time_s is None:
+            return state.markers
+        markers, _ = self.localizer.motion.propagate(state.markers, state.heading, abs(time_s - self.time_s))
+        return markers
+
+    def _may_be_marker(self, lidar_id: str, detection: BarDetection) -> bool:
+        """False only if the detection, at its own time, provably sees no marker."""
+        k = self.lidar_index[lidar_id]
+        sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
+        seen = sensor.heading.shift(Interval(detection.bearing_rad - e_a, detection.bearing_rad + e_a))
+        return any(seen.intersection(bearing_range(sensor.position, p)) is not None
+                   for p in self._grown_markers(detection.time_s))  # fmt: skip
+
+    def _sector_passed(self, lidar_id: str, sweep: _Sweep) -> bool:
+        """Whether the pending candidates are all of this pass over the markers' sector: the
+        sweep is past its far end and no open cluster reaches into it."""
+        if not sweep.pending:
+            if sweep.detector.swept_rad - sweep.window_start_rad >= 2 * math.pi:
+                sweep.window_start_rad = sweep.detector.swept_rad
+            return False
+        detector = sweep.detector
+        k = self.lidar_index[lidar_id]
+        sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
+        world = hull_of_arcs([bearing_range(sensor.position, p) for p in self._grown_markers(detector.time_s)])
+        if world.is_full:
+            return detector.swept_rad - sweep.window_start_rad >= 2 * math.pi
+        heading = sensor.heading
+        sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD)
+        if sector.width >= math.pi:
+            return detector.swept_rad - sweep.window_start_rad >= 2 * math.pi
+        if any(a in sector for a in detector.open_angles):
+            return False
+        if detector.direction == 0:
+            return False
+        exit_rad = sector.lo if detector.direction < 0 else sector.hi
+        past = ((exit_rad - detector.angle_rad) * detector.direction * -1) % (2 * math.pi)
+        return past < math.pi
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log
@@ -133,6 +230,8 @@ class LabPipeline:
         # the model, so a scan may hold several, up to a revolution apart) is used with the
         # distance the marker may have moved since, v_max times the time between.
         t = max(d.time_s for d in detections)
+        latest = max(detections, key=lambda d: d.time_s)
+        newest = latest.time_s if latest.newest_sample_s is None else latest.newest_sample_s
         v_max = self.calibration.max_speed_mps
         self.steps += 1
         measurement = {self.lidar_index[lidar_id]: [
@@ -151,7 +250,7 @@ class LabPipeline:
             if late_by > self.max_lag_s:
                 self.too_late += 1
                 return StepResult(self.steps, lidar_id, self.time_s, detections,
-                                  StepStatus(True), late_by, False, self.localizer.state)  # fmt: skip
+                                  StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
             status = self._late_update(measurement, late_by)
         reinitialized = False
         if not status.ok:
@@ -160,7 +259,7 @@ class LabPipeline:
             self.reinitializations += 1
             reinitialized = True
         return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
-                          self.localizer.state)  # fmt: skip
+                          self.localizer.state, newest)  # fmt: skip
 
     def _late_update(self, measurement, late_by: float) -> StepStatus:
         """Fold in detections ``late_by`` seconds older than the sets (see the module doc)."""

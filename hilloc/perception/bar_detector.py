@@ -45,8 +45,9 @@ class BarDetection:
     lidar_id: str
     bearing_rad: float
     range_m: float
-    time_s: float
+    time_s: float  # the mean of its samples' times
     samples: int
+    newest_sample_s: float | None = None  # its newest sample's time (None: not known, e.g. from a log)
 
     def as_detection(self) -> Detection:
         return Detection(self.bearing_rad, self.range_m)
@@ -96,10 +97,12 @@ class BackgroundModel:
         return (np.floor((np.asarray(angles) + math.pi) / (2 * math.pi) * self.bins).astype(int)) % self.bins
 
     def learn(self, scan: LidarScan) -> None:
+        """Learn a scan's samples; a sector streamed as it arrives counts as a scan learned
+        once its revolution ends (``LidarScan.ends_revolution``)."""
         for b, r in zip(self._bin(scan.angles_rad), scan.ranges_m, strict=True):
             self._samples[b].append(float(r))
         self._ranges = None
-        self.scans_learned += 1
+        self.scans_learned += scan.ends_revolution
 
     @property
     def ranges_m(self) -> np.ndarray:
@@ -121,10 +124,7 @@ def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorCo
     angles, ranges, times = scan.angles_rad, scan.ranges_m, scan.sample_times_s
     if len(scan) == 0:
         return []
-    slack = config.bearing_noise_rad + 2 * math.pi / background.bins
-    behind = background.nearest_within(angles, slack)
-    foreground = (ranges < behind - config.margin_m) & (ranges >= config.min_range_m)
-    index = np.nonzero(foreground)[0]
+    index = np.nonzero(foreground_mask(angles, ranges, background, config))[0]
     if index.size == 0:
         return []
     order = index[np.argsort(angles[index])]
@@ -135,8 +135,16 @@ def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorCo
         a, r = angles[k], ranges[k]
         bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
         out.append(BarDetection(scan.lidar_id, bearing, float(np.median(r)) + config.bar_radius_m,
-                                float(times[k].mean()), int(k.size)))  # fmt: skip
+                                float(times[k].mean()), int(k.size), float(times[k].max())))  # fmt: skip
     return sorted(out, key=lambda d: d.range_m)
+
+
+def foreground_mask(
+    angles: np.ndarray, ranges: np.ndarray, background: BackgroundModel, config: DetectorConfig
+) -> np.ndarray:
+    """Samples nearer than every background bin within the bearing noise (and a bin) by the margin."""
+    behind = background.nearest_within(angles, config.bearing_noise_rad + 2 * math.pi / background.bins)
+    return (ranges < behind - config.margin_m) & (ranges >= config.min_range_m)
 
 
 def _reach(config: DetectorConfig, range_m: float) -> float:
