@@ -83,7 +83,7 @@ def _moved_at_most(v_max_mps: float, dt_s: float) -> float:
 @dataclass
 class _Sweep:
     """A lidar's streaming state: its detector, the candidates waiting for the sweep to pass
-    the markers' sector, and where (in swept radians) the current full-revolution window began."""
+    the markers' sector, and where the sweep was (``SweepDetector.swept_rad``) at the last fold."""
 
     detector: SweepDetector
     pending: list[BarDetection] = field(default_factory=list)
@@ -190,29 +190,28 @@ class LabPipeline:
                    for p in self._grown_markers(detection.time_s))  # fmt: skip
 
     def _sector_passed(self, lidar_id: str, sweep: _Sweep) -> bool:
-        """Whether the pending candidates are all of this pass over the markers' sector: the
-        sweep is past its far end and no open cluster reaches into it."""
+        """Whether the pending candidates hold every candidate of a whole pass over the
+        markers' sector: since the last fold the sweep has come from before the sector's near
+        end to past its far end, and no open cluster reaches into it. A sector of half the
+        circle or more: a whole revolution since the last fold."""
         if not sweep.pending:
-            if sweep.detector.swept_rad - sweep.window_start_rad >= 2 * math.pi:
-                sweep.window_start_rad = sweep.detector.swept_rad
             return False
         detector = sweep.detector
+        swept = detector.swept_rad - sweep.window_start_rad
         k = self.lidar_index[lidar_id]
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
         world = hull_of_arcs([bearing_range(sensor.position, p) for p in self._grown_markers(detector.time_s)])
-        if world.is_full:
-            return detector.swept_rad - sweep.window_start_rad >= 2 * math.pi
         heading = sensor.heading
         sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD)
-        if sector.width >= math.pi:
-            return detector.swept_rad - sweep.window_start_rad >= 2 * math.pi
         if any(a in sector for a in detector.open_angles):
             return False
+        if sector.width >= math.pi:
+            return swept >= 2 * math.pi
         if detector.direction == 0:
             return False
         exit_rad = sector.lo if detector.direction < 0 else sector.hi
-        past = ((exit_rad - detector.angle_rad) * detector.direction * -1) % (2 * math.pi)
-        return past < math.pi
+        past = ((exit_rad - detector.angle_rad) * -detector.direction) % (2 * math.pi)
+        return past < math.pi and swept >= sector.width + past
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log

@@ -1,0 +1,144 @@
+"""Streaming detection and sector-wise folding: the truth stays inside at every fold (exact),
+a sector-wise update never contains less than the scan-wise one, chunking changes nothing."""
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_pipeline import BEARING_BOUND, E_A, E_R, RANGE_BOUND
+
+from hilloc.config import load_calibration, load_hardware
+from hilloc.live.pipeline import LabPipeline
+from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
+from hilloc.perception.sweep import SweepDetector
+from hilloc.simulation import lab
+from hilloc.simulation.scans import simulate_scan
+from hilloc.simulation.scene import Scene, chair_leg, walking_person
+
+from exact_oracle import contains, contains_all
+
+PERIOD = 1 / 5.5
+
+
+@pytest.fixture(scope="module")
+def lab_files():
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
+    return hardware, replace(calibration, lidars=bounds)
+
+
+def sectors(scan, sizes):
+    """The scan cut into consecutive sectors of the given sizes (cycled), as a reader streams them."""
+    k, start, n = 0, 0, len(scan)
+    while start < n:
+        end = min(n, start + sizes[k % len(sizes)])
+        yield replace(scan, angles_rad=scan.angles_rad[start:end], ranges_m=scan.ranges_m[start:end],
+                      quality=scan.quality[start:end], sample_times_s=scan.sample_times_s[start:end],
+                      t_start_s=float(scan.sample_times_s[start]), t_end_s=float(scan.sample_times_s[end - 1]),
+                      ends_revolution=end == n)  # fmt: skip
+        k, start = k + 1, end
+
+
+def interleaved(revolutions, rng, scene, sizes=(10,), offsets=(0.0, 0.061, 0.122)):
+    """Sectors of the three lidars' scans in the order their last samples arrive (as live)."""
+    out = []
+    for k in range(revolutions):
+        for i in range(3):
+            scan, _ = simulate_scan(scene, f"lidar{i + 1}", lab.LIDAR_POSES[i], k * PERIOD + offsets[i], rng, E_A, E_R)
+            out += list(sectors(scan, sizes))
+    return sorted(out, key=lambda s: s.t_end_s)
+
+
+def cluttered() -> Scene:
+    """Chair legs inside the field and a person walking past it: candidates that are not the
+    bar, never near enough to it to hide it (when they are, the assumption itself fails, for
+    the scan-wise update as much as for the sector-wise one)."""
+    return Scene(clutter=(walking_person((-1.5, 0.4), (1.6, 0.3)), chair_leg((0.9, -0.5)), chair_leg((-0.4, -0.9))))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_truth_inside_at_every_sector_fold_exactly(lab_files, seed):
+    hardware, calibration = lab_files
+    scene = cluttered()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    rng = np.random.default_rng(seed)
+    folds, ages = 0, []
+    for sector in interleaved(60, rng, scene, sizes=(7, 13, 4, 21)):
+        result = pipeline.stream(sector)
+        if result is None:
+            continue
+        folds += 1
+        assert result.status.ok, result.status
+        assert contains(result.state.markers[0], scene.bar_centre(result.time_s)), (result.step, result.late_by_s)
+        ages.append(sector.t_end_s - result.newest_sample_s)
+    assert folds > 120 and pipeline.reinitializations == 0
+    # Sample time, not wall clock: a fold comes within a few sectors of the bar's last sample
+    # (a scan-wise fold comes at the end of the revolution, up to 180 ms later).
+    assert np.percentile(ages, 99) < 0.03 and max(ages) < PERIOD / 2
+
+
+def test_a_sector_wise_update_never_contains_less_than_the_scan_wise_one(lab_files):
+    hardware, calibration = lab_files
+    base = LabPipeline(hardware, replace(calibration, max_speed_mps=0.3))
+    rng = np.random.default_rng(7)
+    truth = (0.1, -0.7)
+    poses = lab.LIDAR_POSES
+    t, compared, dropped = 0.0, 0, 0
+    for step in range(60):
+        i = step % 3
+        lidar = f"lidar{i + 1}"
+        pose = poses[i]
+        bearing = math.atan2(truth[1] - pose.y, truth[0] - pose.x) - pose.heading
+        distance = math.hypot(truth[0] - pose.x, truth[1] - pose.y)
+        t += 0.06
+        bar = BarDetection(lidar, bearing + rng.uniform(-1, 1) * 0.9 * BEARING_BOUND,
+                           distance + rng.uniform(-1, 1) * 0.9 * RANGE_BOUND, t, 3)  # fmt: skip
+        # Clutter around the bar's bearing, some inside the set's sector, some just outside.
+        clutter = [BarDetection(lidar, bearing + rng.uniform(-0.5, 0.5), rng.uniform(0.3, 3.0), t, 2)
+                   for _ in range(int(rng.integers(0, 4)))]  # fmt: skip
+        candidates = [bar, *clutter]
+        rng.shuffle(candidates)
+        scan_wise, sector_wise = copy.deepcopy(base), copy.deepcopy(base)
+        a = scan_wise.fold(lidar, candidates)
+        kept = [d for d in candidates if sector_wise._may_be_marker(lidar, d)]
+        assert bar in kept  # the bar is never dropped as provably not the marker
+        dropped += len(candidates) - len(kept)
+        b = sector_wise.fold(lidar, kept)
+        assert a.status.ok and b.status.ok
+        assert contains_all(b.state.markers[0], a.state.markers[0].points)
+        for sa, sb in zip(a.state.sensors, b.state.sensors, strict=True):
+            assert contains_all(sb.position, sa.position.points)
+            assert sa.heading.lo in sb.heading and sa.heading.hi in sb.heading
+        compared += 1
+        base = scan_wise
+    assert compared == 60 and dropped > 10
+
+
+def test_chunking_changes_no_detection_and_the_bar_is_found_as_often_as_scan_wise():
+    scene = cluttered()
+    pose = lab.LIDAR_POSES[1]
+    rng = np.random.default_rng(5)
+    config = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    background = BackgroundModel(config.bins)
+    for t in np.linspace(0.0, 30.0, 20):
+        background.learn(simulate_scan(scene, "l", pose, float(t), rng, E_A, E_R)[0])
+    scans = [simulate_scan(scene, "l", pose, 31.0 + k * PERIOD, rng, E_A, E_R)[0] for k in range(40)]
+    whole, chunked = SweepDetector("l", background, config), SweepDetector("l", background, config)
+    streamed = [d for s in scans for d in whole.feed(s)]
+    assert streamed == [d for s in scans for part in sectors(s, (1, 5, 17, 2)) for d in chunked.feed(part)]
+    batch = [d for s in scans for d in detect_bars(s, background, config)]
+
+    def bar_hits(dets):
+        def near(d):
+            x, y = scene.bar_centre(d.time_s)
+            world = pose.heading + d.bearing_rad
+            return math.hypot(pose.x + d.range_m * math.cos(world) - x, pose.y + d.range_m * math.sin(world) - y) < 0.1
+        return sum(map(near, dets))
+
+    assert bar_hits(streamed) >= bar_hits(batch) - 1 and bar_hits(streamed) >= 30
+    for d in streamed:
+        assert d.newest_sample_s >= d.time_s
