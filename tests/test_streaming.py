@@ -137,6 +137,7 @@ def test_chunking_changes_no_detection_and_the_bar_is_found_as_often_as_scan_wis
             x, y = scene.bar_centre(d.time_s)
             world = pose.heading + d.bearing_rad
             return math.hypot(pose.x + d.range_m * math.cos(world) - x, pose.y + d.range_m * math.sin(world) - y) < 0.1
+
         return sum(map(near, dets))
 
     assert bar_hits(streamed) >= bar_hits(batch) - 1 and bar_hits(streamed) >= 30

@@ -75,6 +75,7 @@ class _Revolution:
     nodes: int = 0  # with the invalid ones
     last_angle_deg: float = 0.0
     from_wrap: bool = False  # begun where the angle passed 0 deg, not at a start flag
+    streamed: int = 0  # valid samples already emitted as sectors (``sectors=True``)
 
 
 class RPLidarReader(DeviceReader[LidarScan]):
@@ -83,6 +84,10 @@ class RPLidarReader(DeviceReader[LidarScan]):
     ``expected_serial`` (32 hex digits from GET_INFO) makes a lidar on the wrong port an
     error rather than a silently swapped pose. The newest scans win when the queue is
     full; the older ones dropped are counted.
+
+    ``sectors``: stream each read's new samples as soon as they arrive, as a ``LidarScan``
+    sector of the current revolution (``ends_revolution`` on the one that closes it; it may
+    hold no sample), instead of whole revolutions; the queue then holds ``queue_size`` x 32.
     """
 
     def __init__(
@@ -96,12 +101,14 @@ class RPLidarReader(DeviceReader[LidarScan]):
         timeout_s: float = 1.0,
         reconnect_delay_s: float = 0.2,
         clock=time.monotonic,
+        sectors: bool = False,
     ) -> None:
         if not port:
             raise ValueError(f"lidar {lidar_id!r}: port is empty; give a device path or a pyserial URL")
         if scan_mode not in ("standard", "express"):
             raise ValueError(f"lidar {lidar_id!r}: scan_mode must be 'standard' or 'express', got {scan_mode!r}")
-        super().__init__(f"rplidar-{lidar_id}", ReaderHealth(), queue_size, reconnect_delay_s)
+        super().__init__(f"rplidar-{lidar_id}", ReaderHealth(), queue_size * (32 if sectors else 1), reconnect_delay_s)
+        self.sectors = sectors
         self.lidar_id = lidar_id
         self.port = port
         self.expected_serial = expected_serial.upper() if expected_serial else None
@@ -272,23 +279,30 @@ class RPLidarReader(DeviceReader[LidarScan]):
             revolution.quality.append(quality)
             revolution.times.append(t)
         self._count(nodes=len(nodes), invalid_nodes=invalid)
+        if self.sectors and revolution is not None and len(revolution.times) > revolution.streamed:
+            self._emit(revolution, serial_hex, ends_revolution=False)
         return revolution
 
-    def _emit(self, revolution: _Revolution, serial_hex: str) -> None:
-        angles = np.radians(-np.asarray(revolution.angles_deg))
+    def _emit(self, revolution: _Revolution, serial_hex: str, ends_revolution: bool = True) -> None:
+        """Queue the revolution, or with ``sectors`` its samples not yet streamed."""
+        first = revolution.streamed if self.sectors else 0
+        revolution.streamed = len(revolution.times)
+        angles = np.radians(-np.asarray(revolution.angles_deg[first:], dtype=float))
         angles = np.where(angles <= -math.pi, angles + 2 * math.pi, angles)
-        times = np.asarray(revolution.times)
+        times = np.asarray(revolution.times[first:], dtype=float)
+        t_first, t_last = (float(times[0]), float(times[-1])) if times.size else (revolution.times[-1],) * 2
         scan = LidarScan(
             lidar_id=self.lidar_id,
             serial=serial_hex,
-            t_start_s=float(times[0]),
-            t_end_s=float(times[-1]),
-            wall_time_s=time.time() - (self.clock() - float(times[-1])),
+            t_start_s=t_first,
+            t_end_s=t_last,
+            wall_time_s=time.time() - (self.clock() - t_last),
             angles_rad=angles,
-            ranges_m=np.asarray(revolution.distances_mm) / 1000.0,
-            quality=np.asarray(revolution.quality, dtype=np.uint8),
+            ranges_m=np.asarray(revolution.distances_mm[first:], dtype=float) / 1000.0,
+            quality=np.asarray(revolution.quality[first:], dtype=np.uint8),
             sample_times_s=times,
+            ends_revolution=ends_revolution,
         )
         if self._put_newest(scan):
             self._count(scans_dropped=1)
-        self._count(scans=1)
+        self._count(scans=int(ends_revolution))
