@@ -16,9 +16,13 @@ A1M8 on socket:// URLs, one Motive on UDP) watching one shared ``Scene``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import queue
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from collections import deque
@@ -75,6 +79,8 @@ class Summary:
     too_late: int = 0
     sink_drops: dict[str, int] = field(default_factory=dict)
     latencies_s: list[float] = field(default_factory=list)
+    set_ages_s: list[float] = field(default_factory=list)  # live: newest sample folded in -> handed to the sinks
+    step_times_s: list[float] = field(default_factory=list)  # the pipeline's time for the calls that made a step
     reader_errors: dict[str, str | None] = field(default_factory=dict)
     rrd_path: Path | None = None
     log_path: Path | None = None
@@ -94,6 +100,11 @@ class Summary:
             lat = np.array(self.latencies_s) * 1000
             out.append(f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
                        f"p99 {np.percentile(lat, 99):.1f} ms")  # fmt: skip
+        if self.set_ages_s:
+            age, step = _quantiles_ms(self.set_ages_s), _quantiles_ms(self.step_times_s)
+            out.append(f"set age newest sample folded in -> sets handed to the sinks: median {age['median']:.1f} ms, "
+                       f"p99 {age['p99']:.1f} ms; step median {step['median']:.2f} ms, "
+                       f"p99 {step['p99']:.2f} ms")  # fmt: skip
         out.append(f"recording {self.rrd_path}" + (f"; raw log {self.log_path}" if self.log_path else ""))
         return out + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
 
@@ -109,6 +120,25 @@ class Summary:
                         "p95": _number(np.percentile(areas, 95))},
             "dropped": dict(self.sink_drops),
         }  # fmt: skip
+
+
+    def live_json(self) -> dict:
+        """The live summary contract (issue 14): exactly these keys; those shared with the
+        replay summary are computed by ``as_json``."""
+        shared = self.as_json()
+        return {
+            "steps": shared["steps"], "checked": shared["checked"], "contained": shared["contained"],
+            "set_age_ms": _quantiles_ms(self.set_ages_s), "step_ms": _quantiles_ms(self.step_times_s),
+            "dropped": shared["dropped"],
+        }  # fmt: skip
+
+
+def _quantiles_ms(seconds: list[float]) -> dict[str, float | None]:
+    """Median and p99 in milliseconds (null without values)."""
+    if not seconds:
+        return {"median": None, "p99": None}
+    ms = np.array(seconds) * 1000
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
 
 
 def _number(value: float) -> float | None:
@@ -194,6 +224,8 @@ class Session:
         self.recorder = recorder
         self.recorder_worker = _Worker("recorder", self._record, 8192, back_pressure=offline) if recorder else None
         self.steps: list[dict] = []
+        self.live = not offline  # set ages are measured live only (replay runs on another clock)
+        self._sectors: dict[str, list[LidarScan]] = {}  # a revolution's sectors so far, for the viewer
         self.console = None  # a text stream to report empty-set events on, as they happen
         self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
 
@@ -248,13 +280,33 @@ class Session:
             self.viewer_worker.put(("check", (result, shown, verdict.truth_xy)))
 
     def scan(self, scan: LidarScan, arrived: float | None) -> StepResult | None:
+        """A whole revolution or a sector of one, folded in sector-wise (``LabPipeline.stream``)."""
         if self.recorder_worker:
             self.recorder_worker.put(("scan", (scan,)))
-        self.viewer_worker.put(("scan", scan))
-        result = self.pipeline.process(scan)
+        revolution = self._revolution(scan)
+        if revolution is not None:
+            self.viewer_worker.put(("scan", revolution))
+        t0 = time.perf_counter()
+        result = self.pipeline.stream(scan)
         if result is not None:
+            self.summary.step_times_s.append(time.perf_counter() - t0)
             self._step(result, arrived)
         return result
+
+    def _revolution(self, scan: LidarScan) -> LidarScan | None:
+        """The whole revolution once its last sector is in (the viewer draws revolutions)."""
+        parts = self._sectors.setdefault(scan.lidar_id, [])
+        parts.append(scan)
+        if not scan.ends_revolution:
+            return None
+        self._sectors[scan.lidar_id] = []
+        if len(parts) == 1:
+            return scan
+        return replace(
+            scan, t_start_s=parts[0].t_start_s, wall_time_s=parts[0].wall_time_s,
+            **{name: np.concatenate([getattr(p, name) for p in parts])
+               for name in ("angles_rad", "ranges_m", "quality", "sample_times_s")},
+        )  # fmt: skip
 
     def detections(self, lidar_id: str, time_s: float, detections) -> StepResult | None:
         if self.recorder_worker:
@@ -278,6 +330,9 @@ class Session:
         self.summary.empty_sets += not result.status.ok
         self.summary.areas_m2.append(result.state.markers[0].area)
         self.viewer_worker.put(("step", (result, arrived)))
+        if self.live:  # handed to both sinks: the set's age, from its newest sample on the host clock
+            offset = self.pipeline.calibration.lidar(result.lidar_id).clock_offset_s
+            self.summary.set_ages_s.append(time.monotonic() - (result.newest_sample_s + offset))
         self._pending.append(result)
         self._resolve_checks()
 
@@ -313,14 +368,17 @@ def run_live(
     unplug: tuple[str, float, float] | None = None,
     out=None,
     detector: DetectorConfig | None = None,
+    summary_json: Path | None = None,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
-    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
+    the devices, in a process of their own (``EmulatorProcess``). ``unplug`` = (lidar id, at
+    s, for s): an emulated lidar goes away mid-run. ``summary_json``: ``Summary.live_json``."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
-    emulators: list = []
+    emulators: EmulatorProcess | None = None
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if sim:
-        hardware, emulators = start_emulators(hardware, calibration)
+        emulators = EmulatorProcess(hardware_text, calibration_text)
+        hardware = emulators.hardware(hardware)
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
     recorder = RecordingWriter(recordings / f"{session}.mcap")
@@ -328,7 +386,8 @@ def run_live(
     live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
     live.console = out
     lidars = [
-        RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
+        RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0,
+                      sectors=True).start()  # fmt: skip
         for h in hardware.lidars
     ]
     natnet = NatNetReader(
@@ -357,7 +416,7 @@ def run_live(
                 live.scan(scan, arrived=scan.t_end_s)
             now = time.monotonic()
             if unplug and not unplugged and now - start >= unplug[1]:
-                emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
+                emulators.unplug(unplug[0], unplug[2])
                 unplugged = True
             if now - last_health >= 0.5:
                 last_health = now
@@ -375,15 +434,62 @@ def run_live(
     finally:
         for reader in [*lidars, natnet]:
             reader.stop()
-        for emulator in emulators:
-            emulator.close()
+        if emulators:
+            emulators.close()
         summary = live.close()
         summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
         summary.reader_errors["natnet"] = natnet.health().last_error
+    if summary_json is not None:
+        Path(summary_json).parent.mkdir(parents=True, exist_ok=True)
+        Path(summary_json).write_text(json.dumps(summary.live_json(), indent=2) + "\n")
     if out:
         for line in summary.lines():
             out.write(line + "\n")
     return summary
+
+
+class EmulatorProcess:
+    """The emulated lab (``hilloc.simulation.emulated_lab``) in a child process, so that its
+    threads never share the service's interpreter; it stops when its standard input closes."""
+
+    def __init__(self, hardware_text: str, calibration_text: str, rotation_hz: float = 5.5) -> None:
+        self._dir = tempfile.TemporaryDirectory(prefix="hilloc-sim-")
+        paths = [Path(self._dir.name) / name for name in ("hardware.toml", "calibration.toml")]
+        for path, text in zip(paths, (hardware_text, calibration_text), strict=True):
+            path.write_text(text)
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "hilloc.simulation.emulated_lab", "--hardware", str(paths[0]),
+             "--calibration", str(paths[1]), "--rotation-hz", str(rotation_hz)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        line = self._process.stdout.readline()
+        if not line:
+            self.close()
+            raise RuntimeError("the emulated lab did not start (see its error above)")
+        self.where = json.loads(line)
+
+    def hardware(self, hardware: Hardware) -> Hardware:
+        """The hardware with the emulators' addresses in place of the lab's."""
+        lidars = tuple(replace(h, port=self.where["lidars"][h.lidar_id], serial=self.where["serials"][h.lidar_id])
+                       for h in hardware.lidars)  # fmt: skip
+        host, port = self.where["natnet"]
+        natnet = replace(hardware.natnet, server=host, command_port=port, multicast_group=None,
+                         local_address="127.0.0.1")  # fmt: skip
+        return replace(hardware, lidars=lidars, natnet=natnet)
+
+    def unplug(self, lidar_id: str, duration_s: float) -> None:
+        self._process.stdin.write(f"unplug {lidar_id} {duration_s}\n")
+        self._process.stdin.flush()
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        with contextlib.suppress(OSError):
+            self._process.stdin.close()
+        try:
+            self._process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+        self._dir.cleanup()
 
 
 def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5) -> tuple[Hardware, list]:

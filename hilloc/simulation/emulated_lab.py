@@ -1,9 +1,10 @@
 """The emulated lab as a process of its own: ``python -m hilloc.simulation.emulated_lab``.
 
 Starts the emulators ``hilloc live --sim`` uses (three RPLidar A1M8 on socket:// URLs,
-Motive on UDP) and prints one JSON line: {"lidars": {id: url}, "natnet": [host, port]}.
-It runs until its standard input closes (or ``--seconds``), so a benchmark can measure the
-service without the emulators sharing its interpreter.
+Motive on UDP) and prints one JSON line: {"lidars": {id: url}, "serials": {id: hex},
+"natnet": [host, port]}. It runs until its standard input closes (or ``--seconds``), so the
+service (``hilloc live --sim``) and the benchmarks run without the emulators sharing their
+interpreter. A line ``unplug LIDAR SECONDS`` on its standard input unplugs that lidar.
 """
 
 from __future__ import annotations
@@ -35,7 +36,16 @@ def main(argv: list[str] | None = None) -> int:
         "natnet": [emulated.natnet.server, emulated.natnet.command_port],
     }), flush=True)  # fmt: skip
     closed = threading.Event()
-    threading.Thread(target=lambda: (sys.stdin.read(), closed.set()), daemon=True).start()
+    lidars = {h.lidar_id: e for h, e in zip(hardware.lidars, emulators, strict=False)}
+
+    def commands() -> None:
+        for line in sys.stdin:
+            words = line.split()
+            if len(words) == 3 and words[0] == "unplug" and words[1] in lidars:
+                lidars[words[1]].unplug(float(words[2]))
+        closed.set()
+
+    threading.Thread(target=commands, daemon=True).start()
     closed.wait(args.seconds)
     for emulator in emulators:
         emulator.close()
