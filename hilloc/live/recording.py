@@ -93,6 +93,7 @@ class RecordingWriter:
             "t_end_s": scan.t_end_s, "wall_time_s": scan.wall_time_s,
             "angles_rad": scan.angles_rad.tolist(), "ranges_m": scan.ranges_m.tolist(),
             "quality": scan.quality.tolist(), "sample_times_s": scan.sample_times_s.tolist(),
+            "ends_revolution": scan.ends_revolution,
         }, scan.t_end_s)  # fmt: skip
 
     def mocap(self, frame: MocapFrame) -> None:
@@ -256,6 +257,7 @@ def _scan(m: dict, where: str) -> LidarScan:
         ranges_m=_array(m, "ranges_m", where, float, len(angles)),
         quality=_array(m, "quality", where, np.uint8, len(angles)),
         sample_times_s=_array(m, "sample_times_s", where, float, len(angles)),
+        ends_revolution=_flag(m, "ends_revolution", where) if "ends_revolution" in m else True,
     )  # fmt: skip
 
 
