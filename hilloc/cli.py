@@ -75,7 +75,7 @@ def _live(args: argparse.Namespace) -> int:
         hardware, calibration, Path(args.hardware).read_text(), Path(args.calibration).read_text(),
         Path(args.recordings), args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
-        summary_json=Path(args.summary_json) if args.summary_json else None,
+        summary_json=Path(args.summary_json) if args.summary_json else None, sim_rotation_hz=args.sim_rotation_hz,
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
@@ -319,6 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
                       help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
+    live.add_argument("--sim-rotation-hz", type=float, default=5.5, metavar="HZ",
+                      help="with --sim: the emulated lidars' rotation rate (default 5.5; an A1 turns at 5.5-10)")
     live.add_argument("--summary-json", default=None, metavar="FILE",
                       help='write {"steps", "checked", "contained", "set_age_ms": {"median", "p99"}, '
                            '"step_ms": {"median", "p99"}, "dropped": {...}} to FILE at the end')  # fmt: skip

@@ -1,6 +1,7 @@
 """`hilloc live --sim` end to end: real readers and protocols against the emulated lab,
 Rerun recording read back, raw log replayed to the same sets; and a lidar unplugged mid-run."""
 
+import json
 import subprocess
 import warnings
 from pathlib import Path
@@ -41,8 +42,21 @@ def entities(rrd: Path) -> set[str]:
 @pytest.fixture(scope="module")
 def sim_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("recordings")
-    code = main(["live", "--sim", "--duration", "20", "--viewer", "none", "--recordings", str(out), "--session", "sim"])
+    code = main(["live", "--sim", "--duration", "20", "--viewer", "none", "--recordings", str(out), "--session", "sim",
+                 "--summary-json", str(out / "summary.json")])  # fmt: skip
     return code, out
+
+
+def test_the_summary_json_has_exactly_the_issue_keys(sim_run):
+    _, out = sim_run
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary) == ["steps", "checked", "contained", "set_age_ms", "step_ms", "dropped"]
+    assert summary["steps"] > 150 and summary["contained"] == summary["checked"] > 0
+    assert set(summary["set_age_ms"]) == set(summary["step_ms"]) == {"median", "p99"}
+    # A set is younger than a revolution (180 ms at 5.5 Hz): folded as the sweep passes, not
+    # when the scan completes. Generous for a loaded CI machine; the figures are benchmarked.
+    assert 0 < summary["set_age_ms"]["median"] < 180
+    assert set(summary["dropped"]) == {"rerun", "recorder"}
 
 
 def test_live_sim_contains_the_truth_at_every_step(sim_run):

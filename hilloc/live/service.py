@@ -369,15 +369,17 @@ def run_live(
     out=None,
     detector: DetectorConfig | None = None,
     summary_json: Path | None = None,
+    sim_rotation_hz: float = 5.5,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
     the devices, in a process of their own (``EmulatorProcess``). ``unplug`` = (lidar id, at
-    s, for s): an emulated lidar goes away mid-run. ``summary_json``: ``Summary.live_json``."""
+    s, for s): an emulated lidar goes away mid-run. ``summary_json``: ``Summary.live_json``;
+    ``sim_rotation_hz``: the emulated lidars' rotation rate (an A1 turns at 5.5-10 Hz)."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
     emulators: EmulatorProcess | None = None
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if sim:
-        emulators = EmulatorProcess(hardware_text, calibration_text)
+        emulators = EmulatorProcess(hardware_text, calibration_text, sim_rotation_hz)
         hardware = emulators.hardware(hardware)
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
