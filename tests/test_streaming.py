@@ -1,8 +1,11 @@
 """Streaming detection and sector-wise folding: the truth stays inside at every fold (exact),
 a sector-wise update never contains less than the scan-wise one, chunking changes nothing."""
 
+import contextlib
 import copy
 import math
+import queue
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -10,6 +13,8 @@ import pytest
 from test_pipeline import BEARING_BOUND, E_A, E_R, RANGE_BOUND
 
 from hilloc.config import load_calibration, load_hardware
+from hilloc.devices.rplidar.emulator import RPLidarEmulator
+from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
 from hilloc.perception.sweep import SweepDetector
@@ -143,3 +148,27 @@ def test_chunking_changes_no_detection_and_the_bar_is_found_as_often_as_scan_wis
     assert bar_hits(streamed) >= bar_hits(batch) - 1 and bar_hits(streamed) >= 30
     for d in streamed:
         assert d.newest_sample_s >= d.time_s
+
+
+def test_the_reader_streams_sectors_that_make_up_its_revolutions():
+    scene = Scene()
+    emulator = RPLidarEmulator(scene, lab.LIDAR_POSES[0], bytes(16), bearing_bound_rad=E_A, range_bound_m=E_R)
+    emulator.start()
+    reader = RPLidarReader("lidar1", emulator.url, sectors=True).start()
+    got = []
+    try:
+        deadline = time.monotonic() + 8.0
+        while sum(s.ends_revolution for s in got) < 4 and time.monotonic() < deadline:
+            with contextlib.suppress(queue.Empty):
+                got.append(reader.frames.get(timeout=0.5))
+    finally:
+        reader.stop()
+        emulator.close()
+    ends = [k for k, s in enumerate(got) if s.ends_revolution]
+    assert len(ends) == 4 and reader.health().scans == 4 and reader.health().scans_dropped == 0
+    times = np.concatenate([s.sample_times_s for s in got[ends[0] + 1 : ends[-1] + 1]])
+    assert np.all(np.diff(times) >= 0)  # in order, none repeated across sectors
+    for first, last in zip(ends, ends[1:], strict=False):
+        revolution = got[first + 1 : last + 1]
+        assert len(revolution) >= 10  # streamed in pieces, not at the end of the turn
+        assert 300 <= sum(len(s) for s in revolution) <= 400  # one turn of an A1 at 5.5 Hz
