@@ -15,7 +15,8 @@ detections of that instant. Three sweeps, the others held at (3 lidars, 1 marker
 
 Each point: median and p99 of the timed steps, after warm-up steps from the whole field.
 The exponent is the least-squares slope of log(median) against log(n) (clutter: against
-log(1 + n), the bar being one detection of every scan). Baseline in the same process, for
+log(1 + n), the bar being one detection of every scan); the linear fit a + b n is printed
+too (b: the marginal cost of one more lidar, marker or clutter detection). Baseline in the same process, for
 the ratios: the 3-lidar, 1-marker, no-clutter point.
 """
 
@@ -107,7 +108,8 @@ def sweep(name: str, values, run, steps: int, base: float, log_of) -> tuple[list
         medians.append(float(np.median(t)))
         print(f"{n:<18} {1e3 * np.median(t):10.3f} {1e3 * np.percentile(t, 99):10.3f} {np.median(t) / base:11.2f}")
     slope = exponent([log_of(n) for n in values], medians)
-    print(f"measured exponent: {slope:.2f}")
+    fixed, per_item = np.polyfit(np.array(values, dtype=float), np.array(medians), 1)[::-1]
+    print(f"measured exponent: {slope:.2f}; linear fit: {1e3 * fixed:.3f} ms + {1e6 * per_item:.1f} us per unit")
     return medians, slope
 
 

@@ -1,7 +1,7 @@
 """The live loop's functional core: lidar scans in, sets and checks out (no threads, no I/O).
 
-For each completed scan: learn the background (first scans of each lidar), detect the
-marker bar, ``predict`` by the time since the last update and ``update`` with that lidar's
+Scan-wise (``process``, the reference the sector-wise fold is tested against): for each
+completed scan, learn the background (first scans of each lidar), detect the marker bar, ``predict`` by the time since the last update and ``update`` with that lidar's
 detections. Time is the detections' own time, never when the loop ran: the sets are
 updated at the newest detection's time, and each older detection of the same scan enters
 with its bounds widened by how far the marker may have moved since (v_max times the gap).
@@ -32,7 +32,10 @@ marker set grown by v_max times the time between the sets and the cluster; else 
 provably clutter and dropped (counted as ``outside_sector``). The kept ones are folded in
 together, each at its own time, once the sweep is past the sector's far end (and no open
 cluster reaches into it). While the sector is half the circle or more (e.g. the set is the
-whole field), the window is a full revolution of the sweep instead, as scan-wise.
+whole field), the window is a full revolution of the sweep instead, as scan-wise. The live
+service and replay use ``stream``. The sweep is taken to be continuous: a sector dropped by
+a full reader queue (counted in the reader's ``scans_dropped``) could hide the bar's pass,
+as a scan with missing samples could scan-wise.
 
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
 marker set starts over from the test field (counted as a re-initialisation).

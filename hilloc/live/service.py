@@ -98,7 +98,7 @@ class Summary:
         ]
         if self.latencies_s:
             lat = np.array(self.latencies_s) * 1000
-            out.append(f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
+            out.append(f"latency sector complete -> sets logged: median {np.median(lat):.1f} ms, "
                        f"p99 {np.percentile(lat, 99):.1f} ms")  # fmt: skip
         if self.set_ages_s:
             age, step = _quantiles_ms(self.set_ages_s), _quantiles_ms(self.step_times_s)
