@@ -1,10 +1,11 @@
 """The live loop's functional core: lidar scans in, sets and checks out (no threads, no I/O).
 
 Scan-wise (``process``, the reference the sector-wise fold is tested against): for each
-completed scan, learn the background (first scans of each lidar), detect the marker bar, ``predict`` by the time since the last update and ``update`` with that lidar's
-detections. Time is the detections' own time, never when the loop ran: the sets are
-updated at the newest detection's time, and each older detection of the same scan enters
-with its bounds widened by how far the marker may have moved since (v_max times the gap).
+completed scan, learn the background (first scans of each lidar), detect the marker bar,
+``predict`` by the time since the last update and ``update`` with that lidar's detections.
+Time is the detections' own time, never when the loop ran: the sets are updated at the
+newest detection's time, and each older detection of the same scan enters with its bounds
+widened by how far the marker may have moved since (v_max times the gap).
 
 Out-of-order detections are the rule, not the exception: a lidar's scan completes up to a
 revolution after the bar was seen, so a detection from one lidar is often older than the
