@@ -15,6 +15,13 @@ folded in to the sets handed to the sinks), median and p99; next to it the earli
 Rerun); the step time (the pipeline's call that made a step); CPU of this process over wall
 time (1.0 = one core). Baseline in the same process: the pipeline alone replaying the first
 run's raw log (``hilloc replay``), per step; the live step median is printed as a ratio of it.
+
+Also, on simulated scans and their own clock (no wall time, no machine load): the set age in
+sample time, from the newest sample of the newest detection folded in to the last sample of
+the input that made the step, of the scan-wise fold (``LabPipeline.process``: a whole
+revolution at a time) against the sector-wise one (``LabPipeline.stream``: sectors of 10
+samples, ~5 ms, as the reader streams them), both on the same scans in the same process,
+after the first 10 steps of each (while the set is the whole field, a pass is a revolution).
 """
 
 from __future__ import annotations
@@ -31,8 +38,12 @@ from pathlib import Path
 import numpy as np
 
 from hilloc.config import load_calibration, load_hardware
+from hilloc.live.pipeline import LabPipeline
 from hilloc.live.service import SIM_BEARING_NOISE_RAD, SIM_RANGE_NOISE_M, Summary, replay, run_live
 from hilloc.perception.bar_detector import DetectorConfig
+from hilloc.simulation import lab
+from hilloc.simulation.scans import simulate_scan
+from hilloc.simulation.scene import Scene
 
 HARDWARE, CALIBRATION = Path("hardware/lab.toml"), Path("calibration/lab.toml")
 
@@ -73,6 +84,39 @@ def readme_run(seconds: float, rotation_hz: float, out: Path) -> tuple[Summary, 
     return summary, (time.process_time() - cpu0) / (time.monotonic() - wall0)
 
 
+def sample_clock_ages(rotation_hz: float, revolutions: int = 60) -> dict[str, list[float]]:
+    """Set ages in sample time of the scan-wise and the sector-wise fold of the same scans."""
+    hardware = load_hardware(HARDWARE)
+    calibration = load_calibration(CALIBRATION, hardware)
+    detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
+                              range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
+    scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
+    rng = np.random.default_rng(0)
+    period = 1 / rotation_hz
+    scans = sorted((simulate_scan(scene, f"lidar{i + 1}", lab.LIDAR_POSES[i], k * period + i * period / 3, rng,
+                                  SIM_BEARING_NOISE_RAD, SIM_RANGE_NOISE_M, rotation_hz)[0]
+                    for k in range(revolutions) for i in range(3)), key=lambda s: s.t_end_s)  # fmt: skip
+    ages: dict[str, list[float]] = {"scan-wise": [], "sector-wise": []}
+    scan_wise, sector_wise = LabPipeline(hardware, calibration, detector), LabPipeline(hardware, calibration, detector)
+    sectors = []
+    for scan in scans:
+        result = scan_wise.process(scan)
+        if result is not None:
+            ages["scan-wise"].append(scan.t_end_s - result.newest_sample_s)
+        for start in range(0, len(scan), 10):
+            end = min(len(scan), start + 10)
+            sectors.append(replace(scan, angles_rad=scan.angles_rad[start:end], ranges_m=scan.ranges_m[start:end],
+                                   quality=scan.quality[start:end], sample_times_s=scan.sample_times_s[start:end],
+                                   t_start_s=float(scan.sample_times_s[start]),
+                                   t_end_s=float(scan.sample_times_s[end - 1]),
+                                   ends_revolution=end == len(scan)))  # fmt: skip
+    for sector in sorted(sectors, key=lambda s: s.t_end_s):
+        result = sector_wise.stream(sector)
+        if result is not None:
+            ages["sector-wise"].append(sector.t_end_s - result.newest_sample_s)
+    return {name: values[10:] for name, values in ages.items()}  # after the sets have left the whole field
+
+
 def ms(values: list[float]) -> str:
     v = np.array(values) * 1000
     return f"median {np.median(v):6.1f} ms, p99 {np.percentile(v, 99):6.1f} ms" if v.size else "none"
@@ -99,6 +143,12 @@ def main() -> None:
         print(f"  step (pipeline call that made a step):                  {ms(summary.step_times_s)}; "
               f"x{np.median(summary.step_times_s) / per_step:.2f} of the baseline")  # fmt: skip
     print(f"baseline, replay of the first run's log (pipeline + Rerun file sink): {per_step * 1000:.2f} ms per step")
+    ages = sample_clock_ages(args.rotation_hz)
+    print(f"set age in sample time (simulated scans, {args.rotation_hz} Hz, no wall clock):")
+    for name, values in ages.items():
+        print(f"  {name:<12} {ms(values)} ({len(values)} steps)")
+    ratio = np.percentile(ages["sector-wise"], 99) / np.percentile(ages["scan-wise"], 99)
+    print(f"  p99 ratio sector-wise / scan-wise: x{ratio:.2f}")
 
 
 if __name__ == "__main__":
