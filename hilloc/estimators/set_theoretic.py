@@ -343,7 +343,13 @@ class SetTheoreticLocalizer:
                 bearings = toward_sensor.intersection(bearings_to[j].shift(math.pi))
                 if bearings is None:
                     continue
-                sector = self._sector(det, model, bearings, markers[j], position)
+                r_min, r_max = self._radii(det, model, markers[j], position)
+                if _inside_a_translate(position, markers[j], bearings, r_min, r_max):
+                    # L_xy,i lies in P_j (+) sector: this part is L_xy,i itself, and so is the
+                    # hull of the parts (each lies in L_xy,i). Nothing to compute.
+                    parts = [position]
+                    break
+                sector = ConvexPolygon.annular_sector((0.0, 0.0), r_min, r_max, bearings, self.config.arc_step_rad)
                 parts.append(position & (markers[j] + sector))
             new = hull_of(parts)
             if new.is_empty:
@@ -391,12 +397,19 @@ class SetTheoreticLocalizer:
         For angle-only sensors the cone is cut at the largest distance between the two sets,
         which loses nothing of their Minkowski combination.
         """
+        r_min, r_max = self._radii(det, model, origin_set, target_set)
+        return ConvexPolygon.annular_sector((0.0, 0.0), r_min, r_max, bearings, self.config.arc_step_rad)
+
+    @staticmethod
+    def _radii(
+        det: Detection, model: SensorModel, origin_set: ConvexPolygon, target_set: ConvexPolygon
+    ) -> tuple[float, float]:
+        """The sector's radii: the measured range +- e_r, or (angle-only) 0 to the largest
+        distance between the two sets."""
         e_r = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[1]
         if e_r is not None and det.range_m is not None:
-            r_min, r_max = det.range_m - e_r, det.range_m + e_r
-        else:
-            r_min, r_max = 0.0, _max_distance(origin_set, target_set)
-        return ConvexPolygon.annular_sector((0.0, 0.0), r_min, r_max, bearings, self.config.arc_step_rad)
+            return det.range_m - e_r, det.range_m + e_r
+        return 0.0, _max_distance(origin_set, target_set)
 
     def _cap(self, p: ConvexPolygon) -> ConvexPolygon:
         return p.simplify_outer(self.config.max_vertices) if len(p) > self.config.max_vertices else p
@@ -412,6 +425,47 @@ def _measured_direction(det: Detection, heading: Arc, model: SensorModel) -> Arc
     widened by the detection's motion slack."""
     e_a = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)[0]
     return heading.shift(Interval(det.bearing_rad - e_a, det.bearing_rad + e_a))
+
+
+#: Margin of ``_inside_a_translate``'s float tests, relative to the coordinates' size: ~1e7
+#: times the few-ulp error of a difference, a product with a unit vector and a hypot.
+_INSIDE_MARGIN = 1e-9
+
+
+def _inside_a_translate(inner: ConvexPolygon, base: ConvexPolygon, bearings: Arc, r_min: float, r_max: float) -> bool:
+    """True only if ``inner`` lies in b + K for a vertex b of ``base``, K the convex part
+    wedge(bearings) & disk(r_max) & {x : <x, u_mid> >= r_min} of the annular sector
+    {rho (cos phi, sin phi) : r_min <= rho <= r_max, phi in bearings} (width < pi/2).
+
+    Then inner lies in base (+) S for every outer polygon S of that sector (b is in base; K
+    is in the sector, as |x| >= <x, u_mid>), so ``inner & (base + S)`` is ``inner``. Every
+    vertex of ``inner`` is tested against K's four sides with a margin of ``_INSIDE_MARGIN``
+    times (1 + the largest coordinate), far above the rounding of the float tests; K convex,
+    the vertices inside give the polygon inside. May say False when True would hold.
+    """
+    if bearings.width >= math.pi / 2 or r_max <= max(r_min, 0.0):
+        return False
+    pts, candidates = inner.points, base.points
+    if not pts or not candidates:
+        return False
+    mid = bearings.lo + bearings.width / 2
+    ux, uy = math.cos(mid), math.sin(mid)
+    ax, ay = math.cos(bearings.lo), math.sin(bearings.lo)
+    bx, by = math.cos(bearings.hi), math.sin(bearings.hi)
+    # The vertex of base nearest to where inner's centre would be seen from mid-range.
+    cx = sum(x for x, _ in pts) / len(pts)
+    cy = sum(y for _, y in pts) / len(pts)
+    reach = (max(r_min, 0.0) + r_max) / 2
+    ix, iy = cx - reach * ux, cy - reach * uy
+    ox, oy = min(candidates, key=lambda v: (v[0] - ix) ** 2 + (v[1] - iy) ** 2)
+    size = 1.0 + max(abs(ox), abs(oy), max(max(abs(x), abs(y)) for x, y in pts))
+    margin = _INSIDE_MARGIN * size
+    for x, y in pts:
+        vx, vy = x - ox, y - oy
+        if (vx * ux + vy * uy < r_min + margin or math.hypot(vx, vy) > r_max - margin
+                or ax * vy - ay * vx < margin or vx * by - vy * bx < margin):  # fmt: skip
+            return False
+    return True
 
 
 def _distance_bounds(a: ConvexPolygon, b: ConvexPolygon) -> tuple[float, float]:
