@@ -172,3 +172,24 @@ def test_the_reader_streams_sectors_that_make_up_its_revolutions():
         revolution = got[first + 1 : last + 1]
         assert len(revolution) >= 10  # streamed in pieces, not at the end of the turn
         assert 300 <= sum(len(s) for s in revolution) <= 400  # one turn of an A1 at 5.5 Hz
+
+
+def test_a_break_in_the_sweep_cuts_the_pass_and_nothing_of_it_is_folded(lab_files):
+    hardware, calibration = lab_files
+    scene = cluttered()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    cut_until, cut_off, folds = None, [], 0
+    for sector in interleaved(40, np.random.default_rng(0), scene):
+        if sector.lidar_id == "lidar1" and cut_until is not None and sector.t_start_s < cut_until:
+            continue  # lidar1 unplugged for 0.1 s, in the middle of a pass over the marker's sector
+        result = pipeline.stream(sector)
+        pending = pipeline._sweeps["lidar1"].pending
+        if cut_until is None and sector.lidar_id == "lidar1" and sector.t_end_s > 3.0 and pending:
+            cut_until, cut_off = sector.t_end_s + 0.1, list(pending)
+        if result is None:
+            continue
+        folds += 1
+        assert result.status.ok and contains(result.state.markers[0], scene.bar_centre(result.time_s))
+        assert not any(d in cut_off for d in result.detections)  # the cut pass is never folded in
+    assert cut_off and pipeline.sweep_breaks == 1 and folds > 80

@@ -36,7 +36,8 @@ cluster reaches into it). While the sector is half the circle or more (e.g. the 
 whole field), the window is a full revolution of the sweep instead, as scan-wise. The live
 service and replay use ``stream``. The sweep is taken to be continuous: a sector dropped by
 a full reader queue (counted in the reader's ``scans_dropped``) could hide the bar's pass,
-as a scan with missing samples could scan-wise.
+as a scan with missing samples could scan-wise; a break of ``MAX_GAP_S`` or more (an
+unplug) is detected and the pass it cuts is not folded in (counted in ``sweep_breaks``).
 
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
 marker set starts over from the test field (counted as a re-initialisation).
@@ -92,6 +93,7 @@ class _Sweep:
     detector: SweepDetector
     pending: list[BarDetection] = field(default_factory=list)
     window_start_rad: float = 0.0
+    restarts: int = 0  # the detector's breaks already handled
 
 
 class LabPipeline:
@@ -141,6 +143,7 @@ class LabPipeline:
         self.late_updates = 0
         self.too_late = 0
         self.outside_sector = 0
+        self.sweep_breaks = 0  # passes cut by a break in a lidar's samples (not folded in)
         self.empty_events: list[StepStatus] = []
         self._sweeps = {h.lidar_id: _Sweep(SweepDetector(h.lidar_id, self.backgrounds[h.lidar_id], self.detector))
                         for h in hardware.lidars}  # fmt: skip
@@ -166,7 +169,13 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         sweep = self._sweeps[scan.lidar_id]
-        for detection in sweep.detector.feed(self._corrected(scan)):
+        closed = sweep.detector.feed(self._corrected(scan))
+        if sweep.detector.restarts != sweep.restarts:
+            # A break in the sweep: the pass being collected is incomplete and is not folded in.
+            self.sweep_breaks += sweep.detector.restarts - sweep.restarts
+            sweep.restarts, sweep.pending = sweep.detector.restarts, []
+            sweep.window_start_rad = sweep.detector.restarted_at_rad
+        for detection in closed:
             if self._may_be_marker(scan.lidar_id, detection):
                 sweep.pending.append(detection)
             else:

@@ -18,6 +18,10 @@ and each part becomes a ``BarDetection`` with the mean time of its own samples a
 newest sample's time. The output depends only on the order of the samples, never on how
 they were chunked. The sweep's direction (an A1 turns clockwise) is learned from the
 samples: the sign of their accumulated angle change.
+
+A break in the sweep (no valid sample for ``MAX_GAP_S``) restarts it: the open cluster and
+the candidates closed in the same call before the break are dropped (never folded in), and
+``restarts`` / ``restarted_at_rad`` tell the caller that the pass it was collecting is cut.
 """
 
 from __future__ import annotations
@@ -38,6 +42,9 @@ from hilloc.perception.bar_detector import (
 
 #: The widest spacing of consecutive samples assumed (as in ``_reach``).
 SAMPLE_SPACING_RAD = math.radians(1.5)
+#: A longer silence between two valid samples is a break in the sweep (an unplug, lost data),
+#: not an empty stretch of room: 50 ms is a quarter turn or more at 5.5-10 Hz.
+MAX_GAP_S = 0.05
 
 
 def angular_reach(config: DetectorConfig, range_m: float) -> float:
@@ -61,6 +68,8 @@ class SweepDetector:
         self._turn = 0.0  # accumulated signed angle change: its sign is the sweep's direction
         self._open: list[tuple[float, float, float]] = []  # (angle, range, time) of the open cluster
         self._since_open_rad = 0.0  # sweep since the open cluster's newest sample
+        self.restarts = 0  # breaks in the sweep so far
+        self.restarted_at_rad = 0.0  # swept_rad at the last break
 
     @property
     def direction(self) -> int:
@@ -80,6 +89,10 @@ class SweepDetector:
         foreground = foreground_mask(angles, ranges, self.background, self.config)
         closed: list[BarDetection] = []
         for a, r, t, fg in zip(angles.tolist(), ranges.tolist(), times.tolist(), foreground.tolist(), strict=True):
+            if self.time_s is not None and t - self.time_s > MAX_GAP_S:
+                self._open, closed, self.angle_rad = [], [], None
+                self.restarts += 1
+                self.restarted_at_rad = self.swept_rad
             if self.angle_rad is not None:
                 step = math.remainder(a - self.angle_rad, 2 * math.pi)
                 self._turn += step
