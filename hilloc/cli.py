@@ -89,6 +89,7 @@ def _live(args: argparse.Namespace) -> int:
             Path(args.recordings), args.duration, session=args.session,
             viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
             transport=args.transport,
+            summary_json=Path(args.summary_json) if args.summary_json else None, sim_rotation_hz=args.sim_rotation_hz,
         )  # fmt: skip
     except TransportError as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -369,6 +370,11 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--transport", choices=("usb", "zenoh"), default="usb",
                       help="usb: open the devices on this PC (default); zenoh: subscribe to their `hilloc node`s "
                       "(endpoints: the hardware file's [transport]; with --sim, nodes on loopback)")  # fmt: skip
+    live.add_argument("--sim-rotation-hz", type=float, default=5.5, metavar="HZ",
+                      help="with --sim: the emulated lidars' rotation rate (default 5.5; an A1 turns at 5.5-10)")
+    live.add_argument("--summary-json", default=None, metavar="FILE",
+                      help='write {"steps", "checked", "contained", "set_age_ms": {"median", "p99"}, '
+                           '"step_ms": {"median", "p99"}, "dropped": {...}} to FILE at the end')  # fmt: skip
     live.set_defaults(handler=_live)
 
     node = commands.add_parser(

@@ -19,7 +19,9 @@ import numpy as np
 
 @dataclass(frozen=True)
 class LidarScan:
-    """One full revolution of one lidar, invalid samples (distance 0) already dropped."""
+    """One full revolution of one lidar, invalid samples (distance 0) already dropped; or,
+    streamed as the samples arrive, a *sector* of one (``ends_revolution``: False until the
+    sector that closes its revolution)."""
 
     lidar_id: str
     serial: str
@@ -33,6 +35,7 @@ class LidarScan:
     # How far the sample times may be from the truth's clock beyond the calibrated offset: a
     # node's clock offset bound across hosts (hilloc/transport/clock.py), 0 for local readers.
     time_bound_s: float = 0.0
+    ends_revolution: bool = True
 
     def __len__(self) -> int:
         return int(self.angles_rad.shape[0])

@@ -53,6 +53,7 @@ def scan_message(scan: LidarScan) -> dict[str, Any]:
         "t_end_s": scan.t_end_s, "wall_time_s": scan.wall_time_s,
         "angles_rad": scan.angles_rad.tolist(), "ranges_m": scan.ranges_m.tolist(),
         "quality": scan.quality.tolist(), "sample_times_s": scan.sample_times_s.tolist(),
+        "ends_revolution": scan.ends_revolution,
     }  # fmt: skip
     if scan.time_bound_s:
         message["time_bound_s"] = scan.time_bound_s
@@ -280,6 +281,7 @@ def _scan(m: dict, where: str) -> LidarScan:
         quality=_array(m, "quality", where, np.uint8, len(angles)),
         sample_times_s=_array(m, "sample_times_s", where, float, len(angles)),
         time_bound_s=_bound(m, "time_bound_s", where),
+        ends_revolution=_flag(m, "ends_revolution", where) if "ends_revolution" in m else True,
     )  # fmt: skip
 
 

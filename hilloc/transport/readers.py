@@ -320,17 +320,19 @@ class Readers:
 
 
 def open_readers(hardware: Hardware, transport: str = "usb", transport_config: TransportConfig | None = None,
-                 sim_nodes: bool = False, clock=time.monotonic) -> Readers:  # fmt: skip
+                 sim_nodes: bool = False, clock=time.monotonic, sectors: bool = False) -> Readers:  # fmt: skip
     """Started readers for every configured device: the local devices (``usb``) or the
     subscriptions to their nodes (``zenoh``, with ``transport_config`` or the hardware's
     ``[transport]`` table). ``sim_nodes`` (with ``zenoh``): the devices are emulators on this
-    machine; start a node process for each, all on loopback (``SIM_LAB_ID``)."""
+    machine; start a node process for each, all on loopback (``SIM_LAB_ID``). ``sectors``: the
+    local lidars hand over each read's samples as they arrive (``RPLidarReader``)."""
     if transport == "usb":
         from hilloc.devices.natnet.reader import NatNetReader
         from hilloc.devices.rplidar.reader import RPLidarReader
 
         lidars = [
-            RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
+            RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0,
+                          sectors=sectors).start()  # fmt: skip
             for h in hardware.lidars
         ]
         natnet = NatNetReader(
