@@ -12,7 +12,7 @@ up to 1.8 cm, so a detection must carry the time of its own samples, not the sca
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -67,3 +67,17 @@ class MocapFrame:
 
     def body(self, name: str) -> RigidBodyPose | None:
         return next((b for b in self.bodies if b.name == name), None)
+
+
+def join_sectors(parts: list[LidarScan]) -> LidarScan:
+    """The sectors of one revolution (in order, the last closing it) as one scan; its clock
+    bound is the largest of theirs."""
+    if len(parts) == 1:
+        return parts[0]
+    last = parts[-1]
+    return replace(
+        last, t_start_s=parts[0].t_start_s, wall_time_s=parts[0].wall_time_s,
+        time_bound_s=max(p.time_bound_s for p in parts),
+        **{name: np.concatenate([getattr(p, name) for p in parts])
+           for name in ("angles_rad", "ranges_m", "quality", "sample_times_s")},
+    )  # fmt: skip

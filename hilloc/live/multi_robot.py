@@ -20,7 +20,7 @@ from hilloc.config import Calibration, Hardware, RobotHardware
 from hilloc.estimators import SensorModel, SensorState
 from hilloc.estimators.multi_robot import Body, MultiRobotState, MultiRobotStatus, MultiRobotTracker
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
-from hilloc.frames import LidarScan, MocapFrame
+from hilloc.frames import LidarScan, MocapFrame, join_sectors
 from hilloc.geometry import Arc, ConvexPolygon
 from hilloc.live.pipeline import _moved_at_most, _plus
 from hilloc.live.rerun_sink import _circle, _loop
@@ -76,6 +76,7 @@ class MultiRobotPipeline:
     def __init__(self, hardware: Hardware, calibration: Calibration, detector: DetectorConfig | None = None,
                  background_scans: int = 10, max_lag_s: float = 1.0) -> None:  # fmt: skip
         self.hardware = hardware
+        self._sectors: dict[str, list[LidarScan]] = {}  # a revolution's sectors so far
         self.calibration = calibration
         self.robots = robots_of(hardware)
         self.lidar_index = {h.lidar_id: k for k, h in enumerate(hardware.lidars)}
@@ -101,6 +102,16 @@ class MultiRobotPipeline:
         self.reinitializations = 0
         self.late_updates = 0
         self.too_late = 0
+
+    def stream(self, scan: LidarScan) -> MultiStepResult | None:
+        """Sectors of revolutions in (as the live loop reads them): each whole revolution is
+        folded in scan-wise (several robots are not streamed sector-wise)."""
+        parts = self._sectors.setdefault(scan.lidar_id, [])
+        parts.append(scan)
+        if not scan.ends_revolution:
+            return None
+        self._sectors[scan.lidar_id] = []
+        return self.process(join_sectors(parts))
 
     def process(self, scan: LidarScan) -> MultiStepResult | None:
         """Fold one scan in; None while that lidar's background is still being learned."""

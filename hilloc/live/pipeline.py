@@ -114,6 +114,7 @@ class _Sweep:
     pending: list[BarDetection] = field(default_factory=list)
     window_start_rad: float = 0.0
     restarts: int = 0  # the detector's breaks already handled
+    time_bound_s: float = 0.0  # the largest clock bound of the samples since the last fold
 
 
 class LabPipeline:
@@ -198,6 +199,7 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         sweep = self._sweeps[scan.lidar_id]
+        sweep.time_bound_s = max(sweep.time_bound_s, scan.time_bound_s)
         closed = sweep.detector.feed(self._corrected(scan))
         if sweep.detector.restarts != sweep.restarts:
             # A break in the sweep: the pass being collected is incomplete and is not folded in.
@@ -213,14 +215,18 @@ class LabPipeline:
             return None
         group, sweep.pending = tuple(sweep.pending), []
         sweep.window_start_rad = sweep.detector.swept_rad
-        return self._fold(scan.lidar_id, group)
+        bound, sweep.time_bound_s = sweep.time_bound_s, 0.0
+        return self._fold(scan.lidar_id, group, bound)
 
-    def _grown_markers(self, time_s: float) -> tuple[ConvexPolygon, ...]:
-        """The marker sets grown to hold the markers at ``time_s`` (before or after the sets' time)."""
+    def _grown_markers(self, time_s: float, time_bound_s: float = 0.0) -> tuple[ConvexPolygon, ...]:
+        """The marker sets grown to hold the markers at ``time_s`` (before or after the sets'
+        time; the gap bounded above, plus a clock bound)."""
         state = self.localizer.state
         if self.time_s is None:
             return state.markers
-        markers, _ = self.localizer.motion.propagate(state.markers, state.heading, abs(time_s - self.time_s))
+        later, earlier = max(time_s, self.time_s), min(time_s, self.time_s)
+        gap = _plus(_elapsed_at_most(later, earlier), time_bound_s)
+        markers, _ = self.localizer.motion.propagate(state.markers, state.heading, gap)
         return markers
 
     def _may_be_marker(self, lidar_id: str, detection: BarDetection) -> bool:
@@ -229,7 +235,7 @@ class LabPipeline:
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
         seen = sensor.heading.shift(Interval(detection.bearing_rad - e_a, detection.bearing_rad + e_a))
         return any(seen.intersection(bearing_range(sensor.position, p)) is not None
-                   for p in self._grown_markers(detection.time_s))  # fmt: skip
+                   for p in self._grown_markers(detection.time_s, self._sweeps[lidar_id].time_bound_s))  # fmt: skip
 
     def _sector_passed(self, lidar_id: str, sweep: _Sweep) -> bool:
         """Whether the pending candidates hold every candidate of a whole pass over the
@@ -242,12 +248,15 @@ class LabPipeline:
         swept = detector.swept_rad - sweep.window_start_rad
         k = self.lidar_index[lidar_id]
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
-        world = hull_of_arcs([bearing_range(sensor.position, p) for p in self._grown_markers(detector.time_s)])
+        grown = self._grown_markers(detector.time_s, sweep.time_bound_s)
+        world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
         heading = sensor.heading
         sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD)
         if any(a in sector for a in detector.open_angles):
             return False
-        if sector.width >= math.pi:
+        if sector.width >= math.pi or swept >= 2 * math.pi:
+            # A whole revolution since the last fold passed the sector, wherever it is (whole
+            # revolutions, as a remote node sends them, end at the same angle every time).
             return swept >= 2 * math.pi
         if detector.direction == 0:
             return False

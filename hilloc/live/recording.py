@@ -317,7 +317,7 @@ def _detections(m: dict, where: str) -> tuple[str, float, list[BarDetection]]:
         at = f"{where}: detections[{k}]"
         found.append(BarDetection(lidar_id, _number(d, "bearing_rad", at), _number(d, "range_m", at),
                                   _number(d, "time_s", at), _integer(d, "samples", at, low=1),
-                                  _bound(d, "time_bound_s", at)))  # fmt: skip
+                                  time_bound_s=_bound(d, "time_bound_s", at)))  # fmt: skip
     return lidar_id, _number(m, "time_s", where), found
 
 

@@ -36,7 +36,7 @@ from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.evaluation.containment import containment
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
-from hilloc.frames import LidarScan, MocapFrame
+from hilloc.frames import LidarScan, MocapFrame, join_sectors
 from hilloc.live.pipeline import LabPipeline, StepResult
 from hilloc.live.recording import (
     CONFIG_TOPIC,
@@ -299,13 +299,7 @@ class Session:
         if not scan.ends_revolution:
             return None
         self._sectors[scan.lidar_id] = []
-        if len(parts) == 1:
-            return scan
-        return replace(
-            scan, t_start_s=parts[0].t_start_s, wall_time_s=parts[0].wall_time_s,
-            **{name: np.concatenate([getattr(p, name) for p in parts])
-               for name in ("angles_rad", "ranges_m", "quality", "sample_times_s")},
-        )  # fmt: skip
+        return join_sectors(parts)
 
     def detections(self, lidar_id: str, time_s: float, detections) -> StepResult | None:
         if self.recorder_worker:

@@ -30,7 +30,7 @@ that object's background. Such scans may give no detection of the bar.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -45,10 +45,10 @@ class BarDetection:
     lidar_id: str
     bearing_rad: float
     range_m: float
-    time_s: float  # the mean of its samples' times
+    time_s: float  # the mean of its samples' times (summed exactly, so within 1 ulp)
     samples: int
-    time_bound_s: float = 0.0  # how far time_s may be off: a remote node's clock bound (hilloc/transport/)
-    newest_sample_s: float | None = None  # its newest sample's time (None: not known, e.g. from a log)
+    time_bound_s: float = field(default=0.0, kw_only=True)  # how far time_s may be off: a remote node's clock bound
+    newest_sample_s: float | None = field(default=None, kw_only=True)  # its newest sample's time (None: not known)
 
     def as_detection(self) -> Detection:
         return Detection(self.bearing_rad, self.range_m)
@@ -136,7 +136,8 @@ def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorCo
         a, r = angles[k], ranges[k]
         bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
         out.append(BarDetection(scan.lidar_id, bearing, float(np.median(r)) + config.bar_radius_m,
-                                math.fsum(times[k].tolist()) / k.size, int(k.size), float(times[k].max())))  # fmt: skip
+                                math.fsum(times[k].tolist()) / k.size, int(k.size),
+                                newest_sample_s=float(times[k].max())))  # fmt: skip
     return sorted(out, key=lambda d: d.range_m)
 
 

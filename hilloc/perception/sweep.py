@@ -127,5 +127,6 @@ class SweepDetector:
             a, r, t = angles[part], ranges[part], times[part]
             bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
             out.append(BarDetection(self.lidar_id, bearing, float(np.median(r)) + self.config.bar_radius_m,
-                                    float(t.mean()), int(part.size), float(t.max())))  # fmt: skip
+                                    math.fsum(t.tolist()) / part.size, int(part.size),
+                                    newest_sample_s=float(t.max())))  # fmt: skip
         return out
