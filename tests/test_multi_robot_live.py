@@ -68,3 +68,15 @@ def test_robots_tables_are_checked(tmp_path, capsys):
     assert [(r.name, r.max_speed_mps, r.radius_m) for r in robots] == [("a", None, 0.12), ("b", 0.2, 0.12)]
     assert main(["live", "--sim-robots", "2", "--duration", "1", "--hardware", str(hardware)]) == 2
     assert "--sim-robots: only with --sim" in capsys.readouterr().err
+
+
+def test_the_live_summary_json_has_each_robots_counts():
+    from pathlib import Path
+
+    from hilloc.live.multi_robot import MultiRobotSummary, RobotCounts
+
+    summary = MultiRobotSummary(rrd_path=Path("x.rrd"), log_path=None,
+                                robots={"a": RobotCounts(checked=3, contained=3), "b": RobotCounts(checked=3)})  # fmt: skip
+    data = summary.live_json()
+    assert set(data) == {"steps", "checked", "contained", "set_age_ms", "step_ms", "dropped", "robots"}
+    assert data["robots"]["a"]["contained"] == 3 and data["robots"]["b"]["contained"] == 0

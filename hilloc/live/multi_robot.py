@@ -212,6 +212,10 @@ class MultiRobotSummary(Summary):
     def as_json(self) -> dict:
         return {**super().as_json(), "robots": {name: c.as_json() for name, c in self.robots.items()}}
 
+    def live_json(self) -> dict:
+        """The live summary contract with each robot's counts under ``robots`` (issue 15)."""
+        return {**super().live_json(), "robots": {name: c.as_json() for name, c in self.robots.items()}}
+
 
 class MultiRobotSession(Session):
     """``Session`` for several robots (see the module doc)."""

@@ -120,7 +120,6 @@ class Summary:
             "dropped": dict(self.sink_drops),
         }  # fmt: skip
 
-
     def live_json(self) -> dict:
         """The live summary contract (issue 14): exactly these keys; those shared with the
         replay summary are computed by ``as_json``."""
