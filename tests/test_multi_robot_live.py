@@ -75,8 +75,8 @@ def test_the_live_summary_json_has_each_robots_counts():
 
     from hilloc.live.multi_robot import MultiRobotSummary, RobotCounts
 
-    summary = MultiRobotSummary(rrd_path=Path("x.rrd"), log_path=None,
-                                robots={"a": RobotCounts(checked=3, contained=3), "b": RobotCounts(checked=3)})  # fmt: skip
+    robots = {"a": RobotCounts(checked=3, contained=3), "b": RobotCounts(checked=3)}
+    summary = MultiRobotSummary(rrd_path=Path("x.rrd"), log_path=None, robots=robots)
     data = summary.live_json()
     assert set(data) == {"steps", "checked", "contained", "set_age_ms", "step_ms", "dropped", "robots"}
     assert data["robots"]["a"]["contained"] == 3 and data["robots"]["b"]["contained"] == 0
