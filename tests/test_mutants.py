@@ -7,13 +7,14 @@ a float tolerance. The survivors that no test can kill are justified in ``docs/m
 
 import math
 from dataclasses import replace
+from fractions import Fraction
 
 import mpmath
 import pytest
 
 from hilloc.config import load_calibration, load_hardware
 from hilloc.estimators import Detection
-from hilloc.geometry import Interval
+from hilloc.geometry import ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import BarDetection
@@ -32,6 +33,34 @@ def test_cos_and_sin_of_a_point_contain_the_exact_values(x):
     for func, exact_value in ((iv.cos, MP.cos(MP.mpf(x))), (iv.sin, MP.sin(MP.mpf(x)))):
         got = func(Interval.point(x))
         assert MP.mpf(got.lo) <= exact_value <= MP.mpf(got.hi), (func.__name__, x, got)
+
+
+# ----- polygon -------------------------------------------------------------------------------
+def test_a_vertex_on_the_clipping_line_survives_the_clip():
+    """Kills ``tol = 0`` in ``ConvexPolygon.intersection``. The triangle touches the other's
+    edge (0, 0)->(3, 1) at one vertex, exactly on the line (x = 3y in rationals), and is
+    otherwise outside it; the float distance of that vertex comes out -8.7e-19. Without the
+    clip tolerance every vertex is "outside", the clip returns the empty set, and the exact
+    intersection (that vertex) is lost. The crossing points' exact nudges cannot help here:
+    no edge crosses the line."""
+    v = (23757 * 2.0**-20, 7919 * 2.0**-20)
+    assert Fraction(v[0]) == 3 * Fraction(v[1])
+    touching = ConvexPolygon([v, (v[0] + 1.0, v[1] - 1.0), (v[0], v[1] - 1.0)])
+    other = ConvexPolygon([(0.0, 0.0), (3.0, 1.0), (-5.0, 10.0)])
+    assert exact.intersection_vertices(touching, other)  # the exact intersection is not empty
+    assert exact.contains_all(touching & other, exact.intersection_vertices(touching, other))
+    assert exact.contains(touching & other, v)
+
+
+def test_a_disk_in_subnormal_coordinates_is_circumscribed():
+    """Kills ``GUARD = 0``: at coordinates ~1e-323 the relative part of the guard underflows
+    to 0 and the vertices round by up to half their spacing, so only the absolute guard keeps
+    the boundary point (8, 6) (in units of the least subnormal, on the exact circle of
+    radius 10) inside."""
+    unit = 5e-324
+    disk = ConvexPolygon.disk((0.0, 0.0), 10 * unit)
+    for x, y in ((8, 6), (6, 8), (-8, 6), (-6, -8), (10, 0), (0, -10)):
+        assert exact.contains(disk, (x * unit, y * unit)), (x, y)
 
 
 # ----- the late fold of the live pipeline ------------------------------------------------------
