@@ -119,6 +119,9 @@ def main() -> int:
     parser.add_argument("--sample", type=int, default=0, help="mutants per module, seeded (0: all)")
     parser.add_argument("--seed", type=int, default=9)
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/hilloc-mutation"))
+    parser.add_argument("--rerun-survivors-of", type=Path, metavar="WORKDIR",
+                        help="run only the survivors (and untested) of an earlier run (same code, new tests), "
+                             "report its mutants with their new results")  # fmt: skip
     args = parser.parse_args()
     scope = SCOPES[args.scope]
     prepare(args.tree.resolve(), args.workdir, scope)
@@ -132,10 +135,22 @@ def main() -> int:
     for names in names_by_file.values():
         names = sorted(names)
         chosen += rng.sample(names, min(args.sample, len(names))) if args.sample else names
-    mutmut(args.workdir, "run", "--max-children", "1", *chosen)
+    earlier = {}
+    if args.rerun_survivors_of:
+        earlier = results(args.rerun_survivors_of)
+        chosen = [n for codes in earlier.values() for n, code in codes.items() if code is not None]
+        rerun = [n for codes in earlier.values() for n, code in codes.items() if code in (0, 33)]
+        missing = [n for n in rerun if not any(n in codes for codes in names_by_file.values())]
+        if missing:
+            raise SystemExit(f"the code changed since {args.rerun_survivors_of}: no mutant {missing[0]}")
+        mutmut(args.workdir, "run", "--max-children", "1", *rerun)
+    else:
+        mutmut(args.workdir, "run", "--max-children", "1", *chosen)
     counts_by_file = {}
     survivors = []
-    for path, codes in results(args.workdir).items():
+    now = results(args.workdir)
+    for path, codes in now.items():
+        codes = {**earlier.get(path, {}), **{n: c for n, c in codes.items() if c is not None}}
         counts_by_file[path] = Counter(STATUS.get(codes[n], f"exit {codes[n]}") for n in chosen if n in codes)
         survivors += [n for n in chosen if codes.get(n) == 0]
     (args.workdir / "survivors.txt").write_text("".join(f"{n}\n" for n in survivors))

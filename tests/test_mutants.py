@@ -10,14 +10,19 @@ from dataclasses import replace
 from fractions import Fraction
 
 import mpmath
+import numpy as np
 import pytest
 
 from hilloc.config import load_calibration, load_hardware
-from hilloc.estimators import Detection
-from hilloc.geometry import ConvexPolygon, Interval
+from hilloc.estimators import Detection, LocalizerConfig
+from hilloc.geometry import Arc, ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
+from hilloc.geometry.arc import hull_of_arcs
 from hilloc.live.pipeline import LabPipeline
-from hilloc.perception.bar_detector import BarDetection
+from hilloc.perception.bar_detector import BarDetection, DetectorConfig
+from hilloc.simulation import lab
+from hilloc.simulation.scans import simulate_scan
+from hilloc.simulation.scene import Scene
 
 import exact_oracle as exact
 
@@ -33,6 +38,49 @@ def test_cos_and_sin_of_a_point_contain_the_exact_values(x):
     for func, exact_value in ((iv.cos, MP.cos(MP.mpf(x))), (iv.sin, MP.sin(MP.mpf(x)))):
         got = func(Interval.point(x))
         assert MP.mpf(got.lo) <= exact_value <= MP.mpf(got.hi), (func.__name__, x, got)
+
+
+def test_division_by_an_interval_starting_at_zero_is_the_whole_line():
+    """Kills ``o.lo < 0.0 <= o.hi`` in ``__truediv__``: a divisor [0, 1] holds 0, so the
+    quotient is unbounded (the mutant divides by the float 0 and raises)."""
+    q = Interval(1.0, 2.0) / Interval(0.0, 1.0)
+    assert q.lo == -math.inf and q.hi == math.inf
+
+
+def test_cos_of_a_huge_finite_interval_is_the_whole_range_at_once():
+    """Kills ``... and x.hi - x.lo >= 2 pi`` in ``_periodic_range``: a finite interval wider
+    than a turn must not walk its ~1e299 extrema one by one (the mutant never returns; mutmut
+    counts it as a timeout)."""
+    assert iv.cos(Interval(-1e300, 1e300)) == Interval(-1.0, 1.0)
+    assert iv.sin(Interval(0.0, 7.0)) == Interval(-1.0, 1.0)
+
+
+# ----- arc -------------------------------------------------------------------------------------
+def test_an_intersection_in_two_parts_keeps_both():
+    """Kills ``hull_of_arcs(parts) if ... and False`` in ``Arc.intersection``: [0, 4] and
+    [3, 6.8] (wrapping to 0.517) meet in [3, 4] and [0, 0.517]; returning the first part
+    alone loses the direction (4, 1) of the second (decided at 60 digits)."""
+    a, b = Arc(0.0, 4.0), Arc(3.0, 3.8)
+    assert len(a.intersection_parts(b)) == 2
+    both = a.intersection(b)
+    assert exact.direction_in_arc(4, 1, both)  # angle 0.245 rad, in the second part
+    assert exact.direction_in_arc(-2, -1, both)  # angle 3.61 rad, in the first part
+
+
+def test_hull_of_arcs_that_cover_the_circle_in_one_run_is_full():
+    """Kills ``len(merged) >= 1`` in the wrap-around merge: one merged run [-3, 3.4] already
+    covers the circle; the mutant pops it and indexes an empty list."""
+    assert hull_of_arcs([Arc(-3.0, 3.0), Arc(-0.1, 3.5)]).is_full
+
+
+def test_hull_of_two_disjoint_arcs_skips_the_largest_gap():
+    """Kills the gap mutants of ``hull_of_arcs`` (the seam's 2 pi added to every gap, to none,
+    or the wrap test turned into ``+ 2 pi``): the hull of [0, 0.1] and [1, 1.1] is [0, 1.1]
+    (outer and tight), not the 5.4 rad the wrong gap gives."""
+    hull = hull_of_arcs([Arc(0.0, 0.1), Arc(1.0, 0.1)])
+    assert hull.start <= 0.0 and hull.width < 1.1 + 1e-9
+    assert exact.direction_in_arc(1, 0, hull) and exact.direction_in_arc(math.cos(1.1), math.sin(1.1), hull)
+    assert not exact.direction_in_arc(-1, 0, hull)
 
 
 # ----- polygon -------------------------------------------------------------------------------
@@ -61,6 +109,16 @@ def test_a_disk_in_subnormal_coordinates_is_circumscribed():
     disk = ConvexPolygon.disk((0.0, 0.0), 10 * unit)
     for x, y in ((8, 6), (6, 8), (-8, 6), (-6, -8), (10, 0), (0, -10)):
         assert exact.contains(disk, (x * unit, y * unit)), (x, y)
+
+
+def test_the_sum_of_two_points_holds_the_exact_sum():
+    """Kills ``(err > 0) + (err < 0)`` in ``two_sum_error_sign``: 0.1 + 0.2 rounds up, so the
+    exact sum is below the float one and the box must reach down (the mutant reads the
+    rounding's sign as always positive)."""
+    total = ConvexPolygon([(0.1, 0.2)]) + ConvexPolygon([(0.2, 0.1)])
+    exact_sum = (Fraction(0.1) + Fraction(0.2), Fraction(0.2) + Fraction(0.1))
+    assert exact_sum[0] < Fraction(0.1 + 0.2)
+    assert exact.contains(total, exact_sum)
 
 
 # ----- the late fold of the live pipeline ------------------------------------------------------
@@ -109,3 +167,68 @@ def test_a_late_detection_is_folded_in_at_its_own_time(tight_lab):
     assert late.status.ok and not late.reinitialized, late.status
     assert pipeline.late_updates == 1
     assert exact.contains(late.state.markers[0], truth(0.5))
+
+
+# ----- the pipeline's construction and bookkeeping ---------------------------------------------
+@pytest.fixture(scope="module")
+def lab_files():
+    hardware = load_hardware("hardware/lab.toml")
+    return hardware, load_calibration("calibration/lab.toml", hardware)
+
+
+def test_each_lidar_position_set_is_its_whole_uncertainty_box(lab_files):
+    """Kills the box mutants of ``LabPipeline.__init__`` (``x_m + u`` or ``y_m + u`` as a lower
+    bound: a segment instead of the box): the lidar may be anywhere within u of its
+    calibrated position, so each corner of that box must be in its position set."""
+    hardware, calibration = lab_files
+    pipeline = LabPipeline(hardware, calibration)
+    for k, h in enumerate(hardware.lidars):
+        c = calibration.lidar(h.lidar_id)
+        u = Fraction(c.position_uncertainty_m)
+        position = pipeline.localizer.state.sensors[k].position
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                assert exact.contains(position, (Fraction(c.x_m) + sx * u, Fraction(c.y_m) + sy * u)), (k, sx, sy)
+
+
+def test_the_localizer_config_given_is_used(lab_files):
+    """Kills dropping ``config=localizer_config``."""
+    config = LocalizerConfig(max_iterations=1)
+    assert LabPipeline(*lab_files, localizer_config=config).localizer.config is config
+
+
+def test_scans_are_moved_onto_the_optitrack_clock(lab_files):
+    """Kills ``if offset != 0.0: return scan`` in ``_corrected``: with the lidars' clock 0.35 s
+    ahead, every set refers to a time inside its scan on the OptiTrack clock, never 0.35 s
+    later."""
+    hardware, calibration = lab_files
+    offset = 0.35
+    shifted = replace(calibration, lidars=tuple(replace(c, clock_offset_s=offset) for c in calibration.lidars))
+    scene = Scene()
+    pipeline = LabPipeline(hardware, shifted, DetectorConfig(bar_radius_m=scene.bar_radius_m), background_scans=3)
+    rng = np.random.default_rng(5)
+    folded = 0
+    for k in range(30):
+        t0 = k / 5.5
+        scan, _ = simulate_scan(scene, "lidar1", lab.LIDAR_POSES[0], t0, rng)
+        scan = replace(scan, sample_times_s=scan.sample_times_s + offset, t_start_s=scan.t_start_s + offset,
+                       t_end_s=scan.t_end_s + offset)  # fmt: skip
+        result = pipeline.process(scan)
+        if result is not None:
+            folded += 1
+            assert t0 <= result.time_s <= scan.t_end_s - offset, (t0, result.time_s)
+    assert folded >= 3
+
+
+def test_a_too_late_detection_changes_nothing_but_its_count(lab_files):
+    """Kills the bookkeeping mutants of the too-late branch of ``_fold`` (the step number, the
+    ``reinitialized`` flag, ``steps = 1``): the result says what happened, the sets stay."""
+    hardware, calibration = lab_files
+    pipeline = LabPipeline(hardware, calibration, max_lag_s=0.1)
+    first = pipeline.fold("lidar1", [noiseless_detection(calibration, "lidar1", (0.2, 0.3), 1.0)])
+    second = pipeline.fold("lidar2", [noiseless_detection(calibration, "lidar2", (0.2, 0.3), 1.0)])
+    late = pipeline.fold("lidar3", [noiseless_detection(calibration, "lidar3", (0.2, 0.3), 0.5)])
+    assert (first.step, second.step, late.step) == (1, 2, 3)
+    assert late.late_by_s == 0.5 and late.reinitialized is False and late.status.ok
+    assert late.state is second.state and late.time_s == 1.0
+    assert pipeline.too_late == 1 and pipeline.steps == 3 and pipeline.reinitializations == 0
