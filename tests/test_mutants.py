@@ -40,6 +40,23 @@ def test_cos_and_sin_of_a_point_contain_the_exact_values(x):
         assert MP.mpf(got.lo) <= exact_value <= MP.mpf(got.hi), (func.__name__, x, got)
 
 
+def test_an_interval_plus_a_float_holds_the_exact_sum():
+    """Kills the ``_as_interval`` mutants (a float operand returned as is, or wrapped as
+    ``Interval(None, x)``, ``Interval(x)``, ``Interval(float(None), x)``): a float operand is the
+    point interval."""
+    for got, exact_value in ((Interval(0.1, 0.2) + 0.2, Fraction(0.1) + Fraction(0.2)),
+                             (Interval(0.1, 0.2) - 0.3, Fraction(0.1) - Fraction(0.3)),
+                             (Interval(0.1, 0.2) * 3.0, Fraction(0.1) * 3)):  # fmt: skip
+        assert Fraction(got.lo) <= exact_value <= Fraction(got.hi), got
+
+
+def test_outward_rounding_is_one_ulp():
+    """Kills ``_up(x, steps=2)`` (a default of two ulps): each endpoint moves exactly one ulp
+    outward from its float result, no further (outer and as tight as one rounding allows)."""
+    s = Interval.point(0.1) + Interval.point(0.2)
+    assert s.lo == math.nextafter(0.1 + 0.2, -math.inf) and s.hi == math.nextafter(0.1 + 0.2, math.inf)
+
+
 def test_division_by_an_interval_starting_at_zero_is_the_whole_line():
     """Kills ``o.lo < 0.0 <= o.hi`` in ``__truediv__``: a divisor [0, 1] holds 0, so the
     quotient is unbounded (the mutant divides by the float 0 and raises)."""
@@ -65,6 +82,14 @@ def test_an_intersection_in_two_parts_keeps_both():
     both = a.intersection(b)
     assert exact.direction_in_arc(4, 1, both)  # angle 0.245 rad, in the second part
     assert exact.direction_in_arc(-2, -1, both)  # angle 3.61 rad, in the first part
+
+
+def test_an_arc_checks_what_it_assumes():
+    """Kills ``not width >= 0 and isnan(start)`` in ``Arc.__post_init__``."""
+    with pytest.raises(ValueError, match="width >= 0"):
+        Arc(0.0, -1.0)
+    with pytest.raises(ValueError, match="width >= 0"):
+        Arc(math.nan, 1.0)
 
 
 def test_hull_of_arcs_that_cover_the_circle_in_one_run_is_full():
@@ -109,6 +134,16 @@ def test_a_disk_in_subnormal_coordinates_is_circumscribed():
     disk = ConvexPolygon.disk((0.0, 0.0), 10 * unit)
     for x, y in ((8, 6), (6, 8), (-8, 6), (-6, -8), (10, 0), (0, -10)):
         assert exact.contains(disk, (x * unit, y * unit)), (x, y)
+
+
+@pytest.mark.parametrize("width", [4.5, 2 * math.pi - 1e-12])
+def test_an_annular_sector_is_no_larger_than_its_outer_disk(width):
+    """Kills the annular-sector mutants that add stray vertices (an inner tangent point at
+    ``r / cos(t)``; past the full circle, a disk of radius 120 m, the vertex count, in place of
+    r_max): outer, but within the outer disk's circumscribed polygon (a loose cap, not a
+    soundness tolerance: 1 % of the area)."""
+    sector = ConvexPolygon.annular_sector((0.3, -0.2), 1.0, 2.0, Arc(0.1, width))
+    assert sector.area <= 1.01 * math.pi * 2.0**2
 
 
 def test_the_sum_of_two_points_holds_the_exact_sum():
