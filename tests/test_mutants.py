@@ -18,6 +18,7 @@ from hilloc.estimators import Detection, LocalizerConfig
 from hilloc.geometry import Arc, ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
 from hilloc.geometry.arc import hull_of_arcs
+from hilloc.geometry.predicates import cross_sign, orient
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import BarDetection, DetectorConfig
 from hilloc.simulation import lab
@@ -106,6 +107,32 @@ def test_hull_of_two_disjoint_arcs_skips_the_largest_gap():
     assert hull.start <= 0.0 and hull.width < 1.1 + 1e-9
     assert exact.direction_in_arc(1, 0, hull) and exact.direction_in_arc(math.cos(1.1), math.sin(1.1), hull)
     assert not exact.direction_in_arc(-1, 0, hull)
+
+
+# ----- predicates ----------------------------------------------------------------------------
+T = 1e-200  # products of two such differences underflow to 0; the exact determinant does not
+
+
+@pytest.mark.parametrize(
+    ("points", "sign"),
+    [
+        ((0.0, 0.0, 0.0, T, T, 0.0), -1),  # right = T*T underflows; kills "by - ay != 0", "cx - ax != 0"
+        ((-T, 0.0, T, 0.0, 0.0, T), 1),  # left = 2T*T underflows; kills "bx + ax == 0"
+        ((0.0, -T, T, -T, 0.0, T), 1),  # left = T*2T underflows; kills "cy + ay == 0"
+        ((0.0, -T, 0.0, T, T, 0.0), -1),  # right = 2T*T underflows; kills "by + ay == 0"
+        ((0.0, 0.0, 2.0**27, 2.0**27 - 1, 2.0**27 + 1, 2.0**27), 1),  # det = 1, float det = 0
+    ],
+)
+def test_orientation_is_exact_where_floats_underflow_or_cancel(points, sign):
+    """Kills the mutants of ``orient``'s both-products-zero shortcut that take an underflowed
+    product for an exact zero, and ``(det > 1)`` in ``_exact_cross_sign`` (the determinant of
+    the last case is exactly 1 in integer units; its float value cancels to 0)."""
+    ax, ay, bx, by, cx, cy = points
+    expected = (Fraction(bx) - Fraction(ax)) * (Fraction(cy) - Fraction(ay)) - (
+        Fraction(by) - Fraction(ay)) * (Fraction(cx) - Fraction(ax))  # fmt: skip
+    assert (expected > 0) - (expected < 0) == sign
+    assert orient(ax, ay, bx, by, cx, cy) == sign
+    assert cross_sign(ax, ay, bx, by, ax, ay, cx, cy) == sign
 
 
 # ----- polygon -------------------------------------------------------------------------------
