@@ -93,6 +93,12 @@ def test_an_arc_checks_what_it_assumes():
         Arc(math.nan, 1.0)
 
 
+def test_hull_of_no_arcs_is_refused_by_name():
+    """Kills the mutated message of ``hull_of_arcs``'s error."""
+    with pytest.raises(ValueError, match="^hull_of_arcs needs at least one arc$"):
+        hull_of_arcs([])
+
+
 def test_hull_of_arcs_that_cover_the_circle_in_one_run_is_full():
     """Kills ``len(merged) >= 1`` in the wrap-around merge: one merged run [-3, 3.4] already
     covers the circle; the mutant pops it and indexes an empty list."""
@@ -262,7 +268,8 @@ def test_the_localizer_config_given_is_used(lab_files):
 def test_scans_are_moved_onto_the_optitrack_clock(lab_files):
     """Kills ``if offset != 0.0: return scan`` in ``_corrected``: with the lidars' clock 0.35 s
     ahead, every set refers to a time inside its scan on the OptiTrack clock, never 0.35 s
-    later."""
+    later. Also kills ``scans_learned <= background_scans`` in ``process``: exactly the
+    configured number of scans is learned as background."""
     hardware, calibration = lab_files
     offset = 0.35
     shifted = replace(calibration, lidars=tuple(replace(c, clock_offset_s=offset) for c in calibration.lidars))
@@ -280,6 +287,7 @@ def test_scans_are_moved_onto_the_optitrack_clock(lab_files):
             folded += 1
             assert t0 <= result.time_s <= scan.t_end_s - offset, (t0, result.time_s)
     assert folded >= 3
+    assert pipeline.backgrounds["lidar1"].scans_learned == 3
 
 
 def test_a_too_late_detection_changes_nothing_but_its_count(lab_files):
