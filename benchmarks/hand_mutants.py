@@ -76,7 +76,7 @@ MUTANTS = (
                GEOMETRY_TESTS),
     HandMutant("cross_filter_0", "hilloc/geometry/predicates.py",
                "_CROSS_BOUND = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "_CROSS_BOUND = 0.0",
-               GEOMETRY_TESTS, justified=True),  # open, not shown equivalent: docs/mutation.md
+               GEOMETRY_TESTS),
 )  # fmt: skip
 
 

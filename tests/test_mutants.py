@@ -179,6 +179,25 @@ def test_an_annular_sector_is_no_larger_than_its_outer_disk(width):
     assert sector.area <= 1.01 * math.pi * 2.0**2
 
 
+def test_the_sum_of_polygons_with_nearly_parallel_edges_holds_every_vertex_sum():
+    """Kills ``_CROSS_BOUND = 0`` (hand mutant): the bottom edges of these triangles are
+    parallel to ~1e-16, and the differences of their end points (across the origin) round,
+    so the float cross product of the edge directions has the wrong sign. Trusted, it walks
+    the edges in the wrong order and the sum misses an exact vertex sum."""
+    p = ConvexPolygon([(-1.6477668772137484, 0.3835306622011221), (2.874846804307006, -0.6691431378005649),
+                       (0.0, 2.0)])  # fmt: skip
+    q = ConvexPolygon([(-1.1105567435974277, 0.2584907908842443), (0.7403861531772394, -0.17233068314418643),
+                       (0.0, 2.0)])  # fmt: skip
+    (ax, ay), (bx, by) = p.points[0], p.points[1]
+    (cx, cy), (dx, dy) = q.points[0], q.points[1]
+    float_cross = (bx - ax) * (dy - cy) - (by - ay) * (dx - cx)
+    exact_cross = (Fraction(bx) - Fraction(ax)) * (Fraction(dy) - Fraction(cy)) - (
+        Fraction(by) - Fraction(ay)) * (Fraction(dx) - Fraction(cx))  # fmt: skip
+    assert float_cross != 0 and (float_cross > 0) != (exact_cross > 0)
+    assert exact.contains_all(p + q, exact.sum_vertices(p, q))
+    assert exact.contains_all(q + p, exact.sum_vertices(p, q))
+
+
 def test_the_sum_of_two_points_holds_the_exact_sum():
     """Kills ``(err > 0) + (err < 0)`` in ``two_sum_error_sign``: 0.1 + 0.2 rounds up, so the
     exact sum is below the float one and the box must reach down (the mutant reads the
