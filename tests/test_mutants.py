@@ -13,6 +13,7 @@ import mpmath
 import numpy as np
 import pytest
 
+from hilloc.calibration.fit import TruthTrack, noise_bounds
 from hilloc.config import load_calibration, load_hardware
 from hilloc.estimators import Detection, LocalizerConfig
 from hilloc.geometry import Arc, ConvexPolygon, Interval
@@ -321,3 +322,25 @@ def test_a_too_late_detection_changes_nothing_but_its_count(lab_files):
     assert late.late_by_s == 0.5 and late.reinitialized is False and late.status.ok
     assert late.state is second.state and late.time_s == 1.0
     assert pipeline.too_late == 1 and pipeline.steps == 3 and pipeline.reinitializations == 0
+
+
+# ----- the calibration fit -------------------------------------------------------------------------
+def test_the_truth_reach_between_two_frames_is_the_two_sided_motion_bound():
+    """Kills ``tau0 tau1 * (t1 - t0)`` and ``/ (t1 + t0)`` in ``TruthTrack.reach``: between
+    frames at 1.0 s and 1.01 s, 2.5 ms after the first, a robot at 1 m/s can be 2 v tau0 tau1 /
+    (t1 - t0) = 3.75 mm from the interpolated position (a formula, compared to 1e-12)."""
+    track = TruthTrack(np.array([1.0, 1.01]), np.zeros((2, 2)), max_speed_mps=1.0)
+    assert track.reach(np.array([1.0025]))[0] == pytest.approx(2 * 0.0025 * 0.0075 / 0.01, rel=1e-12)
+    assert track.reach(np.array([1.0, 1.01])).tolist() == [0.0, 0.0]
+
+
+def test_trimmed_bounds_cover_all_but_the_trimmed_largest_errors():
+    """Kills ``[+trimmed - 1]`` in ``noise_bounds`` (with one sample trimmed, the smallest
+    error instead of the second largest): at the true pose, the bounds with ``trimmed = 1``
+    cover every noise drawn but the largest."""
+    rng = np.random.default_rng(0)
+    angles, ranges = rng.uniform(-1.2, 1.2, 300), rng.uniform(1.0, 3.0, 300)
+    truth = np.column_stack((ranges * np.cos(angles), ranges * np.sin(angles)))
+    noise_b, noise_r = rng.uniform(-0.01, 0.01, 300), rng.uniform(-0.02, 0.02, 300)
+    bearing, range_ = noise_bounds(np.zeros(3), truth, angles + noise_b, ranges + noise_r, trimmed=1)
+    assert bearing >= np.sort(np.abs(noise_b))[-2] and range_ >= np.sort(np.abs(noise_r))[-2]
