@@ -15,7 +15,7 @@ import pytest
 
 from hilloc.calibration.fit import TruthTrack, noise_bounds
 from hilloc.config import load_calibration, load_hardware
-from hilloc.estimators import Detection, LocalizerConfig
+from hilloc.estimators import BicycleMotion, Detection, LocalizerConfig, RobotGeometry, SensorModel
 from hilloc.geometry import Arc, ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
 from hilloc.geometry.arc import hull_of_arcs
@@ -344,3 +344,48 @@ def test_trimmed_bounds_cover_all_but_the_trimmed_largest_errors():
     noise_b, noise_r = rng.uniform(-0.01, 0.01, 300), rng.uniform(-0.02, 0.02, 300)
     bearing, range_ = noise_bounds(np.zeros(3), truth, angles + noise_b, ranges + noise_r, trimmed=1)
     assert bearing >= np.sort(np.abs(noise_b))[-2] and range_ >= np.sort(np.abs(noise_r))[-2]
+
+
+# ----- the estimators' types and motion -------------------------------------------------------------
+def test_a_moved_marker_widens_the_bearing_by_the_turn_from_the_nearest_range():
+    """Kills ``range_m + range_bound_m`` for the nearest range and ``range_m is not None or``
+    in ``Detection.widened_bounds``: a marker 0.5 +- 0.05 m away that moved 17 mm can appear
+    turned by asin(0.017 / 0.45) (decided at 60 digits), no more than that is needed (the
+    bearing stays constrained), and without a range the bearing is free."""
+    e_a, e_r = Detection(0.3, 0.5, motion_slack_m=0.017).widened_bounds(0.01, 0.05)
+    assert MP.mpf(e_a) >= MP.mpf(0.01) + MP.asin(MP.mpf(0.017) / (MP.mpf(0.5) - MP.mpf(0.05)))
+    assert e_a < 0.1
+    assert Fraction(e_r) >= Fraction(0.05) + Fraction(0.017)
+    assert Detection(0.3, None, motion_slack_m=0.017).widened_bounds(0.01, 0.05) == (math.pi, e_r)
+
+
+def test_the_bicycle_disturbance_grows_every_marker_set():
+    """Kills ``disturbance_m > 1`` (a 1 cm disturbance ignored) and the mutated disk of
+    ``BicycleMotion.propagate``: with the robot at rest, a point marker's set becomes the
+    disturbance disk around it."""
+    motion = BicycleMotion(2.5, RobotGeometry(((0.0, 0.0),)), 0.0, 0.0, disturbance_m=0.01)
+    (moved,), _ = motion.propagate((ConvexPolygon([(1.0, 2.0)]),), Arc(0.0, 0.1), 0.1, (0.0, 0.0))
+    for x, y in ((1.01, 2.0), (1.0, 1.99), (0.99, 2.0), (1.0, 2.01)):
+        assert exact.contains(moved, (x, y)), (x, y)
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: BicycleMotion(2.5, RobotGeometry(), 0.0, 0.0, disturbance_m=-0.01), "e_f must be >= 0"),
+        (lambda: LocalizerConfig(shrink_tolerance=1.0), "shrink_tolerance"),
+        (lambda: SensorModel(math.pi / 2, 0.01), r"^SensorModel.bearing_bound_rad must be in \[0, pi/2\)"),
+        (lambda: SensorModel(-0.1, 0.01), "bearing_bound_rad"),
+        (lambda: SensorModel(2.0, 0.01), "bearing_bound_rad"),
+        (lambda: SensorModel(0.1, -0.01), r"^SensorModel.range_bound_m must be >= 0, got -0.01$"),
+        (lambda: RobotGeometry(()), "^RobotGeometry needs at least one marker$"),
+        (lambda: Detection(0.0, 1.0, motion_slack_m=-1.0), "motion_slack_m"),
+        (lambda: Detection(0.0, 1.0, motion_slack_m=math.inf), "motion_slack_m"),
+    ],
+)
+def test_the_estimators_types_check_what_they_assume(make, message):
+    """Kills the weakened checks (``and`` for ``or``, ``<=`` for ``<``) and the emptied
+    messages of ``BicycleMotion``, ``LocalizerConfig``, ``SensorModel``, ``RobotGeometry`` and
+    ``Detection``."""
+    with pytest.raises(ValueError, match=message):
+        make()
