@@ -13,7 +13,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from hilloc.calibration.fit import TruthTrack, noise_bounds
+from hilloc.calibration.fit import CalibrationError, TruthTrack, noise_bounds
 from hilloc.config import load_calibration, load_hardware
 from hilloc.estimators import BicycleMotion, Detection, LocalizerConfig, RobotGeometry, SensorModel
 from hilloc.geometry import Arc, ConvexPolygon, Interval
@@ -344,6 +344,19 @@ def test_trimmed_bounds_cover_all_but_the_trimmed_largest_errors():
     noise_b, noise_r = rng.uniform(-0.01, 0.01, 300), rng.uniform(-0.02, 0.02, 300)
     bearing, range_ = noise_bounds(np.zeros(3), truth, angles + noise_b, ranges + noise_r, trimmed=1)
     assert bearing >= np.sort(np.abs(noise_b))[-2] and range_ >= np.sort(np.abs(noise_r))[-2]
+
+
+
+def test_a_pose_as_uncertain_as_the_nearest_range_is_refused():
+    """Kills ``shift >= nearest * 2`` in ``noise_bounds``: the second-order terms of the
+    bounds assume the pose is uncertain by less than half the nearest range; here it is
+    uncertain by 1.3 times that range (0.16 m against 0.12 m), and the fit must refuse."""
+    rng = np.random.default_rng(1)
+    angles, ranges = rng.uniform(-1.2, 1.2, 30), rng.uniform(0.1, 0.6, 30)
+    truth = np.column_stack((ranges * np.cos(angles), ranges * np.sin(angles)))
+    bearings, measured = angles + rng.uniform(-0.5, 0.5, 30), ranges + rng.uniform(-0.2, 0.2, 30)
+    with pytest.raises(CalibrationError, match="the pose is uncertain by"):
+        noise_bounds(np.zeros(3), truth, bearings, measured)
 
 
 # ----- the estimators' types and motion -------------------------------------------------------------
