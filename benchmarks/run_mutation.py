@@ -137,7 +137,8 @@ def main() -> int:
         chosen += rng.sample(names, min(args.sample, len(names))) if args.sample else names
     earlier = {}
     if args.rerun_survivors_of:
-        earlier = results(args.rerun_survivors_of)
+        merged = args.rerun_survivors_of / "results.json"  # an earlier rerun's merged results
+        earlier = json.loads(merged.read_text()) if merged.exists() else results(args.rerun_survivors_of)
         chosen = [n for codes in earlier.values() for n, code in codes.items() if code is not None]
         rerun = [n for codes in earlier.values() for n, code in codes.items() if code in (0, 33)]
         missing = [n for n in rerun if not any(n in codes for codes in names_by_file.values())]
@@ -148,12 +149,15 @@ def main() -> int:
         mutmut(args.workdir, "run", "--max-children", "1", *chosen)
     counts_by_file = {}
     survivors = []
+    merged_codes = {}
     now = results(args.workdir)
     for path, codes in now.items():
         codes = {**earlier.get(path, {}), **{n: c for n, c in codes.items() if c is not None}}
+        merged_codes[path] = {n: codes[n] for n in chosen if n in codes}
         counts_by_file[path] = Counter(STATUS.get(codes[n], f"exit {codes[n]}") for n in chosen if n in codes)
         survivors += [n for n in chosen if codes.get(n) == 0]
     (args.workdir / "survivors.txt").write_text("".join(f"{n}\n" for n in survivors))
+    (args.workdir / "results.json").write_text(json.dumps(merged_codes, indent=1))
     print(f"tree {args.tree}  scope {args.scope}  sample {args.sample or 'all'} per module (seed {args.seed})")
     print(f"{'module':34s} {'mutants':>7s} {'killed':>7s} {'survived':>8s} "
           f"{'timeout':>7s} {'no tests':>8s} {'score':>6s}")
