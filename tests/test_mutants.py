@@ -15,7 +15,16 @@ import pytest
 
 from hilloc.calibration.fit import CalibrationError, TruthTrack, noise_bounds
 from hilloc.config import load_calibration, load_hardware
-from hilloc.estimators import BicycleMotion, Detection, LocalizerConfig, RobotGeometry, SensorModel
+from hilloc.estimators import (
+    BicycleMotion,
+    Detection,
+    LocalizerConfig,
+    OmnidirectionalMotion,
+    RobotGeometry,
+    SensorModel,
+    SensorState,
+    SetTheoreticLocalizer,
+)
 from hilloc.geometry import Arc, ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
 from hilloc.geometry.arc import hull_of_arcs
@@ -380,6 +389,17 @@ def test_the_bicycle_disturbance_grows_every_marker_set():
     (moved,), _ = motion.propagate((ConvexPolygon([(1.0, 2.0)]),), Arc(0.0, 0.1), 0.1, (0.0, 0.0))
     for x, y in ((1.01, 2.0), (1.0, 1.99), (0.99, 2.0), (1.0, 2.01)):
         assert exact.contains(moved, (x, y)), (x, y)
+
+
+def test_an_empty_intersection_of_marker_sets_names_the_set_and_the_cause():
+    """Kills ``StepStatus(False, cause)`` in ``intersect_markers``; the state stays as it was."""
+    field = ConvexPolygon.box(0.0, 0.0, 1.0, 1.0)
+    loc = SetTheoreticLocalizer([field], [SensorState(ConvexPolygon([(0.0, -1.0)]), Arc(0.0, 0.1))],
+                                [SensorModel(0.01, 0.01)], RobotGeometry(), OmnidirectionalMotion(0.1))  # fmt: skip
+    before = loc.state
+    status = loc.intersect_markers([ConvexPolygon.box(5.0, 5.0, 6.0, 6.0)], "a test")
+    assert (status.ok, status.emptied, status.cause) == (False, "marker 0", "a test")
+    assert loc.state is before
 
 
 @pytest.mark.parametrize(
