@@ -118,6 +118,8 @@ def main() -> int:
     parser.add_argument("--scope", choices=sorted(SCOPES), default="core")
     parser.add_argument("--sample", type=int, default=0, help="mutants per module, seeded (0: all)")
     parser.add_argument("--seed", type=int, default=9)
+    parser.add_argument("--module", action="append", default=[], metavar="PATH",
+                        help="sample only these mutated files (e.g. hilloc/geometry/polygon.py)")
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/hilloc-mutation"))
     parser.add_argument("--rerun-survivors-of", type=Path, metavar="WORKDIR",
                         help="run only the survivors (and untested) of an earlier run (same code, new tests), "
@@ -132,7 +134,9 @@ def main() -> int:
         raise SystemExit(f"mutmut generated no mutants in {args.workdir}")
     chosen: list[str] = []
     rng = random.Random(args.seed)
-    for names in names_by_file.values():
+    for path, names in names_by_file.items():
+        if args.module and path not in args.module:
+            continue
         names = sorted(names)
         chosen += rng.sample(names, min(args.sample, len(names))) if args.sample else names
     earlier = {}
