@@ -28,6 +28,7 @@ from hilloc.estimators import (
 from hilloc.geometry import Arc, ConvexPolygon, Interval
 from hilloc.geometry import interval as iv
 from hilloc.geometry.arc import hull_of_arcs
+from hilloc.geometry.polygon import _convex_or_hull
 from hilloc.geometry.predicates import cross_sign, orient
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import BarDetection, DetectorConfig
@@ -172,14 +173,15 @@ def test_a_vertex_the_float_turn_misjudges_is_decided_exactly():
     """Kills ``ORIENT_FILTER * (abs(left) - abs(right))`` in ``_convex_or_hull`` (a filter that
     lets float determinants near 0 through): a -> b -> c turns right by -3.7e-18 exactly,
     but its float determinant is +1.1e-16. Kept, b would dent the polygon and lose the hull
-    between a and c (their exact midpoint)."""
+    between a and c (their exact midpoint). ``_convex_or_hull`` is what every computed vertex
+    list (clip, sum, sectors) goes through; the public constructor takes the exact hull."""
     a, b, c = (-2.097913535965039, -0.1349858161345734), (-0.24713439948545252, 0.1369188342291983), (
         1.3219407578688052, 0.36743733513817756)  # fmt: skip
     ra, rb, rc = exact.rational(a), exact.rational(b), exact.rational(c)
     assert exact.orient(ra, rb, rc) < 0
-    poly = ConvexPolygon([a, b, c, (0.0, 5.0)])
-    assert exact.is_strictly_convex_ccw(poly)
-    assert exact.contains(poly, ((ra[0] + rc[0]) / 2, (ra[1] + rc[1]) / 2))
+    for poly in (ConvexPolygon([a, b, c, (0.0, 5.0)]), ConvexPolygon._wrap(_convex_or_hull([a, b, c, (0.0, 5.0)]))):
+        assert exact.is_strictly_convex_ccw(poly)
+        assert exact.contains(poly, ((ra[0] + rc[0]) / 2, (ra[1] + rc[1]) / 2))
 
 
 def test_a_disk_in_subnormal_coordinates_is_circumscribed():
