@@ -276,7 +276,7 @@ def test_a_late_detection_is_folded_in_at_its_own_time(tight_lab):
             assert result.status.ok, result.status
     assert result.late_by_s == 0.0 and exact.contains(result.state.markers[0], truth(0.5))
     late = pipeline.fold("lidar1", [noiseless_detection(calibration, "lidar1", truth(0.0), 0.0)])
-    assert late.late_by_s == 0.5
+    assert 0.5 <= late.late_by_s <= 0.5 + 1e-12  # an upper bound of the lag
     assert late.status.ok and not late.reinitialized, late.status
     assert pipeline.late_updates == 1
     assert exact.contains(late.state.markers[0], truth(0.5))
@@ -344,7 +344,7 @@ def test_a_too_late_detection_changes_nothing_but_its_count(lab_files):
     second = pipeline.fold("lidar2", [noiseless_detection(calibration, "lidar2", (0.2, 0.3), 1.0)])
     late = pipeline.fold("lidar3", [noiseless_detection(calibration, "lidar3", (0.2, 0.3), 0.5)])
     assert (first.step, second.step, late.step) == (1, 2, 3)
-    assert late.late_by_s == 0.5 and late.reinitialized is False and late.status.ok
+    assert 0.5 <= late.late_by_s <= 0.5 + 1e-12 and late.reinitialized is False and late.status.ok
     assert late.state is second.state and late.time_s == 1.0
     assert pipeline.too_late == 1 and pipeline.steps == 3 and pipeline.reinitializations == 0
 

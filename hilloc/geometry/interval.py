@@ -58,10 +58,6 @@ class Interval:
     def __contains__(self, x: float) -> bool:
         return self.lo <= x <= self.hi
 
-    def intersection(self, other: Interval) -> Interval | None:
-        lo, hi = max(self.lo, other.lo), min(self.hi, other.hi)
-        return Interval(lo, hi) if lo <= hi else None
-
     def __neg__(self) -> Interval:
         return Interval(-self.hi, -self.lo)
 

@@ -381,10 +381,6 @@ class ConvexPolygon:
             self._edges = out
         return self._edges
 
-    def translate(self, offset: Sequence[float]) -> ConvexPolygon:
-        """P + {offset}, outer (a Minkowski sum with a point)."""
-        return self.minkowski(ConvexPolygon._wrap(((float(offset[0]), float(offset[1])),)))
-
     def __neg__(self) -> ConvexPolygon:
         """Point reflection through the origin, {-p} (exact)."""
         return ConvexPolygon._wrap([(-x, -y) for x, y in self._pts])
