@@ -4,11 +4,18 @@ Files use the units people measure in (metres, degrees, seconds; field names say
 ``heading_deg``); everything handed on is SI (radians). Any wrong or missing field is a
 ``ConfigError`` whose message is one line naming the file, the field and what was
 expected, e.g. ``calibration/lab.toml: lidars[1].bearing_bound_deg: expected a positive
-angle in degrees, got -3``.
+angle in degrees, got -3``. A key the schema does not know is an error too, with the
+nearest known key as a suggestion (a misspelt ``serail`` would otherwise silently turn the
+wrong-port check off).
+
+Default paths (``hardware/lab.toml``, ``calibration/lab.toml``, ``recordings``) are
+relative to the working directory when they exist there, else to the project's folder
+(``default_path``), so ``hilloc config check`` works from anywhere in a checkout.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import tomllib
@@ -83,14 +90,25 @@ class _Fields:
 
     def __init__(self, source: str, table: dict[str, Any], prefix: str) -> None:
         self.source, self.table, self.prefix = source, table, prefix
+        self.known: set[str] = set()
+
+    def finish(self) -> None:
+        """Refuse keys that no one asked for (misspelt or unknown), naming the nearest known one."""
+        for key in self.table:
+            if key not in self.known:
+                close = difflib.get_close_matches(key, sorted(self.known), n=1, cutoff=0.6)
+                hint = f"did you mean {close[0]!r}?" if close else f"known keys: {', '.join(sorted(self.known))}"
+                raise ConfigError(f"{self.source}: {self.prefix}{key}: unknown key; {hint}")
 
     def fail(self, key: str, expected: str, got: Any = None) -> ConfigError:
+        self.known.add(key)
         where = f"{self.prefix}{key}"
         if got is None and key not in self.table:
             return ConfigError(f"{self.source}: {where}: missing; expected {expected}")
         return ConfigError(f"{self.source}: {where}: expected {expected}, got {got!r}")
 
     def get(self, key: str, default: Any = ..., expected: str = "a value") -> Any:
+        self.known.add(key)
         if key not in self.table:
             if default is ...:
                 raise self.fail(key, expected)
@@ -187,6 +205,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
                 f.choice("scan_mode", ("standard", "express"), "standard"),
             )
         )
+        f.finish()
     nn = root.table_of("natnet")
     natnet = NatNetHardware(
         server=nn.text("server", expected="the Motive PC's address"),
@@ -198,7 +217,7 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
     )
     if natnet.command_port > 65535:
         raise nn.fail("command_port", "a UDP port (1-65535)", natnet.command_port)
-    return Hardware(
+    hardware = Hardware(
         path=path,
         lab_name=lab.text("name", "lab"),
         field_polygon=tuple((float(x), float(y)) for x, y in field),
@@ -207,6 +226,9 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         lidars=tuple(lidars),
         natnet=natnet,
     )
+    for table in (nn, lab, robot, root):
+        table.finish()
+    return hardware
 
 
 def load_calibration(path: Path | str, hardware: Hardware | None = None, text: str | None = None) -> Calibration:
@@ -236,12 +258,18 @@ def load_calibration(path: Path | str, hardware: Hardware | None = None, text: s
                 clock_offset_s=f.number("clock_offset_s", "seconds (lidar clock minus OptiTrack clock)", default=0.0),
             )
         )
+        f.finish()
+    provenance = root.get("provenance", {}, "a table of notes on where the calibration comes from")
+    if not isinstance(provenance, dict):
+        raise root.fail("provenance", "a table of notes on where the calibration comes from", provenance)
     calibration = Calibration(
         path=path,
         max_speed_mps=robot.number("max_speed_mps", "a speed in m/s > 0", low=0, low_open=True),
         lidars=tuple(lidars),
-        provenance=dict(data.get("provenance", {})),
+        provenance=dict(provenance),
     )
+    robot.finish()
+    root.finish()
     if hardware is not None:
         missing = [h.lidar_id for h in hardware.lidars if h.lidar_id not in ids]
         if missing:
@@ -250,3 +278,23 @@ def load_calibration(path: Path | str, hardware: Hardware | None = None, text: s
                 f"(listed in {hardware.path}); calibrate them or remove them from the hardware file"
             )
     return calibration
+
+
+#: The project's folder (a checkout, or wherever hilloc is installed from).
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def default_path(relative: str) -> Path:
+    """``relative`` in the working directory if it is there, else in the project's folder
+    if it is there, else ``relative`` as it is (its error then names it)."""
+    here = Path(relative)
+    if here.exists():
+        return here
+    project = PROJECT_ROOT / relative
+    return project if project.exists() else here
+
+
+def missing_ports(hardware: Hardware) -> list[str]:
+    """Lidars whose port is a device path that does not exist right now (unplugged, or a
+    udev rule not installed); pyserial URLs are not checked."""
+    return [h.lidar_id for h in hardware.lidars if "://" not in h.port and not Path(h.port).exists()]

@@ -1,22 +1,30 @@
 """The Rerun sink: one recording per session, streamed to a viewer and saved to an .rrd.
 
 The entity tree mirrors the world: ``world/field``, ``world/lidars/<id>`` (calibrated
-pose, position uncertainty set, heading arc), ``world/lidars/<id>/scan`` and
-``/detections``, ``world/robot/marker_set``, ``world/robot/body_set``,
-``world/robot/truth`` (the OptiTrack disk) and ``/trail``; time series under ``plots/``
-(containment 0/1, set area, boundary distance, per-step latency, reader health).
+pose, position uncertainty set, heading), ``world/lidars/<id>/scan`` and ``/detections``,
+``world/robot/marker_set``, ``world/robot/body_set``, ``world/robot/truth`` (the
+OptiTrack disk) and ``/trail``; time series under ``plots/`` (containment 0/1, set areas,
+boundary distance, per-step latency, device rates); ``events`` (a text log of empty sets
+and device events, lidars named by their id).
 
-Views are top-down **3-D** (z = 0, world up +Z), not Rerun's 2-D views, which are Y-down:
-the lab's counter-clockwise angles and axes then appear as they are. Timelines:
-``sensor_time`` (the sets' own time, seconds on the host monotonic clock) and ``step``.
-A sink never changes an estimate.
+Views are Rerun's 2-D views, which are orthographic but draw +y down: ``world`` carries a
+transform that mirrors y, so the lab's axes (x right, y up) and counter-clockwise angles
+appear as they are while the data stays in lab coordinates. The "follow" view has its
+origin at ``world/robot/follow``, a frame moved to the marker set's centre at every step.
+Timelines: ``wall_time`` (the host's clock), ``sensor_time`` (the sets' own time, host
+monotonic seconds) and ``step``. A sink never changes an estimate; a viewer that cannot
+be reached is a warning, and the .rrd is written all the same.
 """
 
 from __future__ import annotations
 
 import math
+import re
+import socket
 from collections import deque
+from collections.abc import Mapping
 from pathlib import Path
+from urllib.parse import urlparse
 
 import numpy as np
 import rerun as rr
@@ -27,23 +35,51 @@ from hilloc.devices.frames import LidarScan
 from hilloc.geometry import ConvexPolygon
 from hilloc.live.pipeline import Containment, StepResult
 
+VIEWER_PORT = 9876
+DEFAULT_VIEWER_URL = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+#: Half-width of the follow view (m): the robot disk (r = 0.12 m) and its sets fill a third of it.
+FOLLOW_HALF_WIDTH_M = 0.45
+
+GREY, WHITE = [130, 130, 130], [245, 245, 245]
+MARKER_GREEN, EMPTY_RED, BODY_BLUE = [40, 210, 90], [235, 50, 50], [70, 150, 255]
+LIDAR_ORANGE, SCAN_BLUE, DETECTION_PINK = [255, 165, 0], [110, 150, 220], [255, 60, 200]
+
 
 def _loop(polygon: ConvexPolygon) -> np.ndarray:
-    v = polygon.vertices
-    if len(v) == 0:
-        return np.zeros((0, 3))
-    closed = np.vstack((v, v[:1]))
-    return np.column_stack((closed, np.zeros(len(closed))))
+    v = np.asarray(polygon.vertices, dtype=float)
+    return np.vstack((v, v[:1])) if len(v) else np.zeros((0, 2))
 
 
 def _circle(x: float, y: float, r: float, n: int = 48) -> np.ndarray:
     t = np.linspace(0, 2 * math.pi, n + 1)
-    return np.column_stack((x + r * np.cos(t), y + r * np.sin(t), np.zeros(n + 1)))
+    return np.column_stack((x + r * np.cos(t), y + r * np.sin(t)))
+
+
+def viewer_reachable(url: str, timeout_s: float = 0.5) -> str | None:
+    """None if something listens at the viewer's address, else why not (one line)."""
+    where = urlparse(url)
+    host, port = where.hostname or "127.0.0.1", where.port or VIEWER_PORT
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return None
+    except OSError as e:
+        return e.strerror or type(e).__name__
+
+
+def name_lidars(text: str, lidar_ids: tuple[str, ...]) -> str:
+    """The estimator's "sensor 2" as the lab calls it ("lidar3")."""
+
+    def lidar(match: re.Match) -> str:
+        k = int(match.group(1))
+        return lidar_ids[k] if k < len(lidar_ids) else match.group(0)
+
+    return re.sub(r"\bsensor (\d+)", lidar, text)
 
 
 class RerunSink:
-    """Logs a session. ``viewer``: "spawn" a viewer, "connect" to a running one (``url``),
-    or None (file only). ``memory_limit`` bounds a spawned viewer for long sessions."""
+    """Logs a session to ``rrd_path`` and, with ``viewer`` = "spawn" (a new viewer) or
+    "connect" (a running one at ``url``), to a viewer. ``warning`` says why no viewer gets
+    the data, if none does. ``RERUN=off`` disables it all (``enabled`` is then False)."""
 
     def __init__(
         self,
@@ -53,117 +89,190 @@ class RerunSink:
         calibration: Calibration,
         viewer: str | None = None,
         url: str | None = None,
-        memory_limit: str = "2GB",
+        memory_limit: str = "1GB",
         trail_length: int = 600,
     ) -> None:
         self.rrd_path = Path(rrd_path)
-        self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec = rr.RecordingStream("hilloc", recording_id=session)
-        sinks: list = [rr.FileSink(str(self.rrd_path))]
-        if viewer == "spawn":
-            rr.spawn(port=9876, connect=False, memory_limit=memory_limit)
-            sinks.append(rr.GrpcSink())
-        elif viewer == "connect":
-            sinks.append(rr.GrpcSink(url) if url else rr.GrpcSink())
-        self.rec.set_sinks(*sinks)
         self.hardware = hardware
         self.calibration = calibration
-        self._trail: deque[tuple[float, float, float]] = deque(maxlen=trail_length)
-        self.rec.send_blueprint(self.blueprint())
+        self.lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
+        self.warning: str | None = None
+        self.viewer_url: str | None = None
+        self.rec = rr.RecordingStream("hilloc", recording_id=session)
+        self.enabled = self.rec.is_enabled()
+        self._trail: deque[tuple[float, float]] = deque(maxlen=trail_length)
+        self._wall_offset_s: float | None = None  # wall clock minus monotonic clock
+        if not self.enabled:
+            self.warning = "Rerun is disabled (RERUN=off): no .rrd recording, no viewer"
+            return
+        self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
+        sinks: list = [rr.FileSink(str(self.rrd_path))]
+        if viewer == "spawn":
+            url = DEFAULT_VIEWER_URL
+            if viewer_reachable(url) is not None:  # else a viewer is already there: use it
+                try:
+                    self.rec.spawn(port=VIEWER_PORT, connect=False, memory_limit=memory_limit)
+                except Exception as e:  # noqa: BLE001 - no viewer is a warning, never fatal
+                    self.warning = f"could not start a Rerun viewer ({e}); recording to {self.rrd_path} only"
+        if viewer in ("spawn", "connect") and self.warning is None:
+            url = url or DEFAULT_VIEWER_URL
+            why = viewer_reachable(url)
+            if why is None:
+                sinks.append(rr.GrpcSink(url))
+                self.viewer_url = url
+            else:
+                self.warning = f"no Rerun viewer at {url} ({why}); recording to {self.rrd_path} only"
+        self.rec.set_sinks(*sinks)
+        self.rec.send_blueprint(self.blueprint(hardware))
         self._static()
 
     @staticmethod
-    def blueprint() -> rrb.Blueprint:
+    def blueprint(hardware: Hardware) -> rrb.Blueprint:
+        field = np.asarray(hardware.field_polygon)
+        margin = 0.6
+        (x0, y0), (x1, y1) = field.min(axis=0) - margin, field.max(axis=0) + margin
+        # The world frame mirrors y, so a lab y range appears negated in the view's own frame.
+        map_bounds = rrb.VisualBounds2D(x_range=[x0, x1], y_range=[-y1, -y0])
+        w = FOLLOW_HALF_WIDTH_M
+        follow_bounds = rrb.VisualBounds2D(x_range=[-w, w], y_range=[-w, w])
+        plot = rrb.PlotLegend(corner="LeftTop")
         return rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial3DView(name="lab (top-down, x right, y up)", origin="world"),
+                rrb.Spatial2DView(name="lab map (top-down: x right, y up, m)", origin="/",
+                                  contents=["/world/**", "- /world/robot/follow"], visual_bounds=map_bounds),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name="containment", origin="plots/containment"),
-                    rrb.TimeSeriesView(name="set area m^2", origin="plots/area"),
-                    rrb.TimeSeriesView(name="boundary distance m", origin="plots/boundary_distance"),
-                    rrb.TimeSeriesView(name="latency ms", origin="plots/latency"),
-                    rrb.TimeSeriesView(name="readers", origin="plots/health"),
+                    rrb.Spatial2DView(name=f"robot close-up ({2 * w:.1f} m wide, follows the set)",
+                                      origin="/world/robot/follow", contents=["/world/**"],
+                                      visual_bounds=follow_bounds),
+                    rrb.TextLogView(name="events (empty sets, devices)", origin="/events"),
+                    row_shares=[3, 2],
                 ),
-                column_shares=[3, 2],
+                rrb.Vertical(
+                    rrb.TimeSeriesView(name="inside the sets? (1 = yes)", origin="/plots/containment",
+                                       axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)), plot_legend=plot),
+                    rrb.TimeSeriesView(name="set area (cm²)", origin="/plots/area", plot_legend=plot),
+                    rrb.TimeSeriesView(name="latency scan -> sets (ms)", origin="/plots/latency", plot_legend=plot),
+                    rrb.TimeSeriesView(name="device rates (per s)", origin="/plots/rates", plot_legend=plot),
+                ),
+                column_shares=[5, 3, 3],
             ),
+            rrb.TimePanel(timeline="wall_time"),
             collapse_panels=True,
-        )
+        )  # fmt: skip
 
     def _static(self) -> None:
         log = self.rec.log
-        log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)  # lab y up on screen
         field = ConvexPolygon.hull(self.hardware.field_polygon)
-        log("world/field", rr.LineStrips3D([_loop(field)], colors=[[120, 120, 120]]), static=True)
+        log("world/field", rr.LineStrips2D([_loop(field)], colors=[GREY], labels=["test field"], draw_order=1),
+            static=True)  # fmt: skip
         for c in self.calibration.lidars:
+            here = [[c.x_m, c.y_m]]
+            log(f"world/lidars/{c.lidar_id}", rr.Points2D(here, radii=0.06, labels=[c.lidar_id], colors=[LIDAR_ORANGE],
+                                                          draw_order=30), static=True)  # fmt: skip
+            heading = [[0.4 * math.cos(c.heading_rad), 0.4 * math.sin(c.heading_rad)]]
+            log(f"world/lidars/{c.lidar_id}/heading", rr.Arrows2D(origins=here, vectors=heading, colors=[LIDAR_ORANGE],
+                                                                  draw_order=29), static=True)  # fmt: skip
             u = c.position_uncertainty_m
             box = ConvexPolygon.box(c.x_m - u, c.y_m - u, c.x_m + u, c.y_m + u)
-            tip = (c.x_m + 0.25 * math.cos(c.heading_rad), c.y_m + 0.25 * math.sin(c.heading_rad), 0.0)
-            here = [[c.x_m, c.y_m, 0.0]]
-            orange = [[255, 160, 0]]
-            log(
-                f"world/lidars/{c.lidar_id}",
-                rr.Points3D(here, radii=0.03, labels=[c.lidar_id], colors=orange),
-                static=True,
-            )
-            arrow = rr.Arrows3D(origins=here, vectors=[[tip[0] - c.x_m, tip[1] - c.y_m, 0.0]])
-            log(f"world/lidars/{c.lidar_id}/heading", arrow, static=True)
-            log(f"world/lidars/{c.lidar_id}/uncertainty", rr.LineStrips3D([_loop(box)], colors=[[255, 160, 0]]))
+            log(f"world/lidars/{c.lidar_id}/uncertainty", rr.LineStrips2D([_loop(box)], colors=[LIDAR_ORANGE]))
 
     def _time(self, time_s: float, step: int | None = None) -> None:
         self.rec.set_time("sensor_time", duration=time_s)
+        if self._wall_offset_s is not None:
+            self.rec.set_time("wall_time", timestamp=time_s + self._wall_offset_s)
         if step is not None:
             self.rec.set_time("step", sequence=step)
 
     def scan(self, scan: LidarScan) -> None:
         """The scan's points in the world, through the lidar's calibrated pose."""
+        if not self.enabled:
+            return
+        self._wall_offset_s = scan.wall_time_s - scan.t_end_s
         c = self.calibration.lidar(scan.lidar_id)
         world = c.heading_rad + scan.angles_rad
-        points = np.column_stack((c.x_m + scan.ranges_m * np.cos(world), c.y_m + scan.ranges_m * np.sin(world),
-                                  np.zeros(len(scan))))  # fmt: skip
+        points = np.column_stack((c.x_m + scan.ranges_m * np.cos(world), c.y_m + scan.ranges_m * np.sin(world)))
         self._time(scan.t_end_s)
-        self.rec.log(f"world/lidars/{scan.lidar_id}/scan", rr.Points3D(points, radii=0.008, colors=[[90, 160, 255]]))
+        self.rec.log(f"world/lidars/{scan.lidar_id}/scan",
+                     rr.Points2D(points, radii=0.012, colors=[SCAN_BLUE], draw_order=5))  # fmt: skip
 
     def step(self, result: StepResult, latency_s: float | None) -> None:
         """The sets after a step, as soon as they are computed."""
+        if not self.enabled:
+            return
         self._time(result.time_s, result.step)
         log = self.rec.log
         state = result.state
+        marker = state.markers[0]
         c = self.calibration.lidar(result.lidar_id)
         world = [c.heading_rad + d.bearing_rad for d in result.detections]
-        points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w), 0.0]
+        points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w)]
                   for d, w in zip(result.detections, world, strict=True)]  # fmt: skip
-        log(f"world/lidars/{result.lidar_id}/detections", rr.Points3D(points, radii=0.02, colors=[[255, 60, 200]]))
-        colour = [40, 200, 90] if result.status.ok else [230, 40, 40]
-        log("world/robot/marker_set", rr.LineStrips3D([_loop(state.markers[0])], colors=[colour]))
-        log("world/robot/body_set", rr.LineStrips3D([_loop(state.body)], colors=[[40, 140, 220]]))
+        log(f"world/lidars/{result.lidar_id}/detections",
+            rr.Points2D(points, radii=0.025, colors=[DETECTION_PINK], labels=[f"{result.lidar_id} detection"] * len(points),
+                        show_labels=False, draw_order=40))  # fmt: skip
+        ok = result.status.ok
+        log("world/robot/marker_set", rr.LineStrips2D([_loop(marker)], colors=[MARKER_GREEN if ok else EMPTY_RED],
+                                                      radii=rr.Radius.ui_points(2.5), labels=["marker set"],
+                                                      draw_order=50))  # fmt: skip
+        log("world/robot/body_set", rr.LineStrips2D([_loop(state.body)], colors=[BODY_BLUE],
+                                                    radii=rr.Radius.ui_points(2.0), labels=["robot set"],
+                                                    draw_order=45))  # fmt: skip
+        if len(marker.vertices):
+            cx, cy = np.mean(np.asarray(marker.vertices, dtype=float), axis=0)
+            log("world/robot/follow", rr.Transform3D(translation=[cx, cy, 0.0], scale=[1.0, -1.0, 1.0]))
         for k, s in enumerate(state.sensors):
-            lidar_id = self.hardware.lidars[k].lidar_id
-            log(f"world/lidars/{lidar_id}/uncertainty", rr.LineStrips3D([_loop(s.position)], colors=[[255, 160, 0]]))
-        if not result.status.ok:
-            log("events/empty_set", rr.TextLog(f"{result.status.emptied}: {result.status.cause}", level="WARN"))
-        log("plots/area/marker_set", rr.Scalars([state.markers[0].area]))
+            log(f"world/lidars/{self.lidar_ids[k]}/uncertainty", rr.LineStrips2D([_loop(s.position)],
+                                                                                 colors=[LIDAR_ORANGE]))  # fmt: skip
+        if not ok:
+            cause = name_lidars(f"{result.status.emptied} emptied by {result.status.cause}", self.lidar_ids)
+            self.event(f"{result.lidar_id}: step {result.step}: {cause}; marker set re-initialised", "WARN")
+        log("plots/area/marker_set", rr.Scalars([1e4 * marker.area]))
+        log("plots/area/robot_set", rr.Scalars([1e4 * state.body.area]))
         if latency_s is not None:
             log("plots/latency/step", rr.Scalars([1000 * latency_s]))
 
     def check(self, result: StepResult, check: Containment, truth_xy: tuple[float, float]) -> None:
         """The ground truth at a step's time and the containment check (when OptiTrack has it)."""
+        if not self.enabled:
+            return
         self._time(result.time_s, result.step)
         log = self.rec.log
         x, y = truth_xy
-        self._trail.append((x, y, 0.0))
+        self._trail.append((x, y))
         disk = _circle(x, y, self.hardware.robot_radius_m)
-        log("world/robot/truth", rr.LineStrips3D([disk], colors=[[250, 250, 250]]))
-        log("world/robot/truth/trail", rr.LineStrips3D([np.array(self._trail)], colors=[[180, 180, 180]]))
+        log("world/robot/truth", rr.LineStrips2D([disk], colors=[WHITE], radii=rr.Radius.ui_points(1.5),
+                                                 labels=["robot (OptiTrack)"], draw_order=48))  # fmt: skip
+        log("world/robot/truth/trail", rr.LineStrips2D([np.array(self._trail)], colors=[GREY], draw_order=10))
         log("plots/containment/marker", rr.Scalars([float(check.marker_inside)]))
         log("plots/containment/body", rr.Scalars([float(check.body_inside)]))
         log("plots/boundary_distance", rr.Scalars([check.boundary_distance_m]))
 
-    def health(self, time_s: float, counters: dict[str, float]) -> None:
+    def rates(self, time_s: float, rates: Mapping[str, float]) -> None:
+        """Per-second rates (scans/s of each lidar, OptiTrack frames/s, sink drops/s)."""
+        if not self.enabled:
+            return
         self._time(time_s)
-        for name, value in counters.items():
-            self.rec.log(f"plots/health/{name}", rr.Scalars([float(value)]))
+        for name, value in rates.items():
+            self.rec.log(f"plots/rates/{name}", rr.Scalars([float(value)]))
 
-    def close(self) -> None:
-        """Flush before exit: the exit-time flush of the SDK times out and drops data."""
-        self.rec.flush(timeout_sec=30.0)
+    def event(self, text: str, level: str = "INFO", time_s: float | None = None) -> None:
+        """A line in the events panel (device connected or lost, empty set)."""
+        if not self.enabled:
+            return
+        if time_s is not None:
+            self._time(time_s)
+        self.rec.log("events", rr.TextLog(text, level=level))
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        """Flush before exit (the SDK's exit-time flush times out and drops data); a viewer
+        gone mid-run costs at most ``timeout_s`` and never the file."""
+        if not self.enabled:
+            return
+        if self.viewer_url and viewer_reachable(self.viewer_url) is not None:
+            timeout_s = 1.0  # the viewer went away: the file sink is flushed all the same
+        try:
+            self.rec.flush(timeout_sec=timeout_s)
+        except Exception as e:  # noqa: BLE001 - a viewer that stopped listening
+            self.warning = f"the Rerun viewer at {self.viewer_url} stopped listening ({e})"
         self.rec.disconnect()

@@ -16,6 +16,7 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,7 @@ class NatNetEmulator:
         client_timeout_s: float = 5.0,
         seed: int = 0,
         clock=time.monotonic,
+        truth_log_length: int | None = None,
     ) -> None:
         if version not in n.SUPPORTED:
             raise ValueError(f"NatNet version {version} is not one of {n.SUPPORTED}")
@@ -80,8 +82,9 @@ class NatNetEmulator:
         self._threads: list[threading.Thread] = []
         self._t0 = clock()
         self.frames_sent = 0
-        #: (frame number, shared-clock time, lab x, y, heading) of the robot, for tests.
-        self.truth_log: list[tuple[int, float, float, float, float]] = []
+        #: (frame number, shared-clock time, lab x, y, heading) of the robot, for tests; the
+        #: newest ``truth_log_length`` (None: all).
+        self.truth_log: deque[tuple[int, float, float, float, float]] = deque(maxlen=truth_log_length)
 
     # ----- life cycle -----------------------------------------------------------------------
     def start(self) -> tuple[str, int]:

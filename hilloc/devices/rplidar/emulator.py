@@ -20,6 +20,7 @@ import math
 import socket
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,7 @@ class RPLidarEmulator:
         express_sample_us: int = 250,
         seed: int = 0,
         clock=time.monotonic,
+        truth_log_length: int | None = None,
     ) -> None:
         self.scene = scene
         self.pose = pose
@@ -77,8 +79,9 @@ class RPLidarEmulator:
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         #: Every sample sent: (time, true direction in the lidar frame CCW rad, true range m,
-        #: reported angle q6, reported distance q2).
-        self.truth_log: list[tuple[float, float, float, int, int]] = []
+        #: reported angle q6, reported distance q2); the newest ``truth_log_length`` (None: all,
+        #: for tests; a long-running service passes a bound, ~2000 samples/s add up).
+        self.truth_log: deque[tuple[float, float, float, int, int]] = deque(maxlen=truth_log_length)
         self.connections = 0
 
     # ----- life cycle -----------------------------------------------------------------------
