@@ -18,11 +18,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _config_check(args: argparse.Namespace) -> int:
-    from hilloc.config import ConfigError, load_calibration, load_hardware
+    from hilloc.config import ConfigError, missing_ports
 
     try:
-        hardware = load_hardware(args.hardware)
-        calibration = load_calibration(args.calibration, hardware)
+        hardware, calibration = _load_config(args)
     except ConfigError as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -38,15 +37,25 @@ def _config_check(args: argparse.Namespace) -> int:
         )
     source = calibration.provenance.get("source", "not recorded")
     print(f"{calibration.path}: v_max {calibration.max_speed_mps:.3f} m/s; source: {source}")
+    for lidar in missing_ports(hardware):
+        port = next(h.port for h in hardware.lidars if h.lidar_id == lidar)
+        print(f"warning: {hardware.path}: {lidar}: port {port} does not exist right now "
+              "(lidar unplugged, or the udev rule of hardware/README.md not installed)", file=sys.stderr)  # fmt: skip
     return 0
 
 
 def _load_config(args: argparse.Namespace):
     from hilloc.config import load_calibration, load_hardware
 
-    hardware = load_hardware(args.hardware)
-    calibration = load_calibration(args.calibration, hardware)
+    hardware = load_hardware(args.hardware or default_path("hardware/lab.toml"))
+    calibration = load_calibration(args.calibration or default_path("calibration/lab.toml"), hardware)
     return hardware, calibration
+
+
+def default_path(relative: str):
+    from hilloc.config import default_path
+
+    return default_path(relative)
 
 
 def _default_viewer() -> str:
@@ -59,22 +68,30 @@ def _live(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.config import ConfigError
-    from hilloc.live.service import run_live
+    from hilloc.live.service import SessionNameError, run_live, session_paths
 
     try:
+        recordings = Path(args.recordings or default_path("recordings"))
+        if recordings.exists() and not recordings.is_dir():
+            raise ConfigError(f"--recordings {recordings}: a file, expected a folder for the session's files")
+        if args.sim_unplug and not args.sim:
+            raise ConfigError("--sim-unplug unplugs an emulated lidar: it needs --sim")
         hardware, calibration = _load_config(args)
         unplug = None
         if args.sim_unplug:
             lidar, at, duration = _unplug_spec(args.sim_unplug, [h.lidar_id for h in hardware.lidars])
             unplug = (lidar, at, duration)
-    except ConfigError as e:
+        if args.session:
+            session_paths(recordings, args.session)  # refused before any device is opened
+    except (ConfigError, SessionNameError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
     viewer = args.viewer or _default_viewer()
     summary = run_live(
-        hardware, calibration, Path(args.hardware).read_text(), Path(args.calibration).read_text(),
-        Path(args.recordings), args.duration, session=args.session,
+        hardware, calibration, hardware.path.read_text(), calibration.path.read_text(),
+        recordings, args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
+        log_part_bytes=int(args.log_part_mb * 2**20),
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
@@ -188,8 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Validate hardware and calibration files as `hilloc live` reads them; on an error print one "
         "line naming the file and field, and exit with code 2.",
     )
-    check.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
-    check.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    check.add_argument("--hardware", default=None, help="default: hardware/lab.toml (here, else the project's)")
+    check.add_argument("--calibration", default=None,
+                       help="default: calibration/lab.toml (here, else in the project's folder)")  # fmt: skip
     check.set_defaults(handler=_config_check)
 
     live = commands.add_parser(
@@ -199,11 +217,17 @@ def build_parser() -> argparse.ArgumentParser:
         "and save recordings/<session>.rrd and the raw log recordings/<session>.mcap.",
     )
     live.add_argument("--sim", action="store_true", help="use the emulated lab instead of the devices")
-    live.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
-    live.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
-    live.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
-    live.add_argument("--recordings", default="recordings", help="where to write the session (default: recordings)")
-    live.add_argument("--session", default=None, help="session name (default: session-<date>-<time>)")
+    live.add_argument("--duration", type=_positive_float, default=None,
+                      help="seconds to run (default: until Ctrl-C or SIGTERM)")  # fmt: skip
+    live.add_argument("--hardware", default=None, help="default: hardware/lab.toml (here, else the project's)")
+    live.add_argument("--calibration", default=None,
+                      help="default: calibration/lab.toml (here, else in the project's folder)")  # fmt: skip
+    live.add_argument("--recordings", default=None,
+                      help="folder for the session's files (default: recordings, here or in the project's folder)")
+    live.add_argument("--session", default=None,
+                      help="session name, a plain name never reused (default: session-<date>-<time>)")
+    live.add_argument("--log-part-mb", type=_positive_float, default=512,
+                      help="split the raw log into parts of at most this size (default: 512 MB)")
     live.add_argument(
         "--viewer",
         choices=("spawn", "connect", "none"),
@@ -258,6 +282,16 @@ def build_parser() -> argparse.ArgumentParser:
     valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
     valet.set_defaults(handler=_valet)
     return parser
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
 
 
 def _positive_int(text: str) -> int:

@@ -28,7 +28,11 @@ ENTITIES = {
     "/plots/area/marker_set",
     "/plots/boundary_distance",
     "/plots/latency/step",
-    "/plots/health/lidar1_connected",
+    "/plots/area/robot_set",
+    "/plots/rates/lidar1_scans_per_s",
+    "/plots/rates/optitrack_frames_per_s",
+    "/world/robot/follow",
+    "/events",
 }
 
 

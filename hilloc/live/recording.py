@@ -78,6 +78,10 @@ class RecordingWriter:
             self._file.flush()
             self._last_flush = now
 
+    @property
+    def bytes_written(self) -> int:
+        return self._file.tell()
+
     def config(self, hardware_toml: str, calibration_toml: str, extra: dict[str, Any] | None = None) -> None:
         self._write(CONFIG_TOPIC, "hilloc.Config", {
             "format_version": FORMAT_VERSION, "hardware_toml": hardware_toml,

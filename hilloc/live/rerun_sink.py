@@ -19,7 +19,6 @@ be reached is a warning, and the .rrd is written all the same.
 from __future__ import annotations
 
 import math
-import re
 import socket
 from collections import deque
 from collections.abc import Mapping
@@ -34,6 +33,7 @@ from hilloc.config import Calibration, Hardware
 from hilloc.devices.frames import LidarScan
 from hilloc.geometry import ConvexPolygon
 from hilloc.live.pipeline import Containment, StepResult
+from hilloc.live.status import name_lidars
 
 VIEWER_PORT = 9876
 DEFAULT_VIEWER_URL = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
@@ -64,16 +64,6 @@ def viewer_reachable(url: str, timeout_s: float = 0.5) -> str | None:
             return None
     except OSError as e:
         return e.strerror or type(e).__name__
-
-
-def name_lidars(text: str, lidar_ids: tuple[str, ...]) -> str:
-    """The estimator's "sensor 2" as the lab calls it ("lidar3")."""
-
-    def lidar(match: re.Match) -> str:
-        k = int(match.group(1))
-        return lidar_ids[k] if k < len(lidar_ids) else match.group(0)
-
-    return re.sub(r"\bsensor (\d+)", lidar, text)
 
 
 class RerunSink:
@@ -209,8 +199,8 @@ class RerunSink:
         points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w)]
                   for d, w in zip(result.detections, world, strict=True)]  # fmt: skip
         log(f"world/lidars/{result.lidar_id}/detections",
-            rr.Points2D(points, radii=0.025, colors=[DETECTION_PINK], labels=[f"{result.lidar_id} detection"] * len(points),
-                        show_labels=False, draw_order=40))  # fmt: skip
+            rr.Points2D(points, radii=0.025, colors=[DETECTION_PINK], show_labels=False, draw_order=40,
+                        labels=[f"{result.lidar_id} detection"] * len(points)))  # fmt: skip
         ok = result.status.ok
         log("world/robot/marker_set", rr.LineStrips2D([_loop(marker)], colors=[MARKER_GREEN if ok else EMPTY_RED],
                                                       radii=rr.Radius.ui_points(2.5), labels=["marker set"],

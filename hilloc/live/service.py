@@ -14,6 +14,8 @@ from __future__ import annotations
 import bisect
 import math
 import queue
+import re
+import signal
 import threading
 import time
 from collections import deque
@@ -30,6 +32,7 @@ from hilloc.devices.rplidar.emulator import RPLidarEmulator
 from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.live.pipeline import LabPipeline, StepResult, containment
 from hilloc.live.recording import CONFIG_TOPIC, MOCAP_TOPIC, ReadReport, RecordingWriter, read_recording
+from hilloc.live.status import StatusLine, name_lidars
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation.scene import Scene
 from hilloc.simulation.world import Pose2D
@@ -38,6 +41,13 @@ from hilloc.simulation.world import Pose2D
 #: detection-level bounds (which the calibration file carries for the estimator).
 SIM_BEARING_NOISE_RAD = math.radians(1.0)
 SIM_RANGE_NOISE_M = 0.02
+#: The emulators' truth logs are for tests; a long --sim run keeps only the newest samples.
+SIM_TRUTH_LOG_LENGTH = 4096
+LATENCIES_KEPT = 100_000
+#: A step whose ground truth has not come this long after it is left unchecked (no OptiTrack).
+CHECK_WAIT_S = 5.0
+#: Raw logs are split into parts of at most this size (a new part starts with the config).
+LOG_PART_BYTES = 512 * 2**20
 
 
 @dataclass
@@ -51,23 +61,33 @@ class Summary:
     reinitializations: int = 0
     late_updates: int = 0
     too_late: int = 0
+    unchecked: int = 0
     sink_drops: dict[str, int] = field(default_factory=dict)
-    latencies_s: list[float] = field(default_factory=list)
+    #: the newest LATENCIES_KEPT latencies (a long run would otherwise grow without bound)
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCIES_KEPT))
     reader_errors: dict[str, str | None] = field(default_factory=dict)
     rrd_path: Path | None = None
     log_path: Path | None = None
+    log_parts: list[Path] = field(default_factory=list)
+    viewer_warning: str | None = None
+    interrupted: str | None = None  # "SIGTERM", "Ctrl-C" when the run was stopped early
 
     def lines(self) -> list[str]:
         lat = np.array(self.latencies_s) * 1000 if self.latencies_s else np.array([math.nan])
-        return [
+        parts = self.log_parts or ([self.log_path] if self.log_path else [])
+        raw = f"raw log {parts[0] if parts else None}" + (
+            f" (+ {len(parts) - 1} more parts, to {parts[-1].name})" if len(parts) > 1 else "")
+        rrd = f"recording {self.rrd_path}" if self.rrd_path else "no .rrd recording"
+        return ([f"stopped by {self.interrupted}"] if self.interrupted else []) + [
             f"steps {self.steps}; checked against OptiTrack {self.checked}: marker inside {self.marker_contained}, "
             f"robot disk inside {self.body_contained}",
             f"empty-set re-initialisations {self.reinitializations}; late detections folded in {self.late_updates}, "
             f"too late {self.too_late}; sink drops {self.sink_drops}",
             f"latency scan complete -> sets logged: median {np.median(lat):.1f} ms, "
             f"p99 {np.percentile(lat, 99):.1f} ms",
-            f"recording {self.rrd_path}; raw log {self.log_path}",
-        ] + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
+            f"{rrd}; {raw}",
+        ] + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error] + (
+            [f"viewer: {self.viewer_warning}"] if self.viewer_warning else [])
 
 
 class _Worker:
@@ -105,9 +125,10 @@ class _Worker:
 class Truth:
     """OptiTrack poses of one rigid body, interpolated to a time (None outside the data)."""
 
-    def __init__(self, body: str, max_gap_s: float = 0.1) -> None:
+    def __init__(self, body: str, max_gap_s: float = 0.1, keep_s: float = 60.0) -> None:
         self.body = body
         self.max_gap_s = max_gap_s
+        self.keep_s = keep_s  # older poses are forgotten (steps are checked within CHECK_WAIT_S)
         self.times: list[float] = []
         self.xy: list[tuple[float, float]] = []
 
@@ -117,6 +138,9 @@ class Truth:
             return
         self.times.append(frame.t_received_s)
         self.xy.append((pose.x_m, pose.y_m))
+        if self.times[-1] - self.times[0] > 2 * self.keep_s:
+            k = bisect.bisect_left(self.times, self.times[-1] - self.keep_s)
+            del self.times[:k], self.xy[:k]
 
     def at(self, t: float) -> tuple[float, float] | None:
         k = bisect.bisect_left(self.times, t)
@@ -140,7 +164,8 @@ def step_message(result: StepResult) -> dict:
 
 
 class Session:
-    """Pipeline + truth + sinks, fed frame by frame (live or replay)."""
+    """Pipeline + truth + sinks, fed frame by frame (live or replay). ``keep_steps``: keep
+    every step's message in ``steps`` (replay compares them; a live run does not keep them)."""
 
     def __init__(
         self,
@@ -148,23 +173,28 @@ class Session:
         calibration: Calibration,
         rrd_path: Path,
         session: str,
-        recorder: RecordingWriter | None,
+        recorder: RecordingWriter | SplitRecorder | None,
         viewer: str | None,
         detector: DetectorConfig | None,
+        keep_steps: bool = True,
     ) -> None:
         from hilloc.live.rerun_sink import RerunSink  # rerun is heavy: imported where used
 
         self.hardware = hardware
         self.pipeline = LabPipeline(hardware, calibration, detector)
         self.truth = Truth(hardware.natnet.robot_body)
-        self.summary = Summary(rrd_path=rrd_path, log_path=recorder.path if recorder else None)
         self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer)
+        self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
+                               log_path=recorder.path if recorder else None,
+                               viewer_warning=self.rerun.warning)  # fmt: skip
         self.viewer_worker = _Worker("rerun-sink", self._log, 512)
         self.recorder = recorder
         self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
+        self.keep_steps = keep_steps
         self.steps: list[dict] = []
-        self.console = None  # a text stream to report empty-set events on, as they happen
+        self.status: StatusLine | None = None  # where empty-set events are said as they happen
         self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
+        self._lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
 
     def _record(self, kind: str, payload) -> None:
         getattr(self.recorder, kind)(*payload)
@@ -180,8 +210,16 @@ class Session:
                 self.summary.latencies_s.append(latency)
         elif kind == "check":
             self.rerun.check(*payload)
-        elif kind == "health":
-            self.rerun.health(*payload)
+        elif kind == "rates":
+            self.rerun.rates(*payload)
+        elif kind == "event":
+            self.rerun.event(*payload)
+
+    def event(self, text: str, level: str = "INFO") -> None:
+        """A device or estimator event: on the console (above the status line) and in the viewer."""
+        if self.status:
+            self.status.message(text)
+        self.viewer_worker.put(("event", (text, level, time.monotonic())))
 
     def mocap(self, frame: MocapFrame) -> None:
         if self.recorder_worker:
@@ -195,6 +233,7 @@ class Session:
             result = self._pending.popleft()
             truth_xy = self.truth.at(result.time_s)
             if truth_xy is None:
+                self.summary.unchecked += 1
                 continue
             check = containment(result.state, truth_xy, self.hardware.robot_radius_m)
             s = self.summary
@@ -219,35 +258,173 @@ class Session:
         return result
 
     def _step(self, result: StepResult, arrived: float | None) -> None:
-        if not result.status.ok and self.console:
-            self.console.write(
-                f"step {result.step}: {result.status.emptied} emptied by {result.status.cause}; "
-                "marker set re-initialised to the test field\n"
-            )
+        if not result.status.ok and self.status:
+            cause = name_lidars(f"{result.status.emptied} emptied by {result.status.cause}", self._lidar_ids)
+            self.status.message(f"{result.lidar_id}: step {result.step}: {cause}; "
+                                "marker set re-initialised to the test field")  # fmt: skip
         message = step_message(result)
-        self.steps.append(message)
+        if self.keep_steps:
+            self.steps.append(message)
         if self.recorder_worker:
             self.recorder_worker.put(("step", (message, result.time_s)))
         self.summary.steps += 1
         self.viewer_worker.put(("step", (result, arrived)))
         self._pending.append(result)
+        while self._pending and result.time_s - self._pending[0].time_s > CHECK_WAIT_S:
+            self._pending.popleft()  # no ground truth came for it
+            self.summary.unchecked += 1
         self._resolve_checks()
 
     def close(self) -> Summary:
+        """Finish the raw log and the recording; the summary is complete before the viewer's
+        flush, which a viewer gone away can only delay (bounded), never prevent."""
         s = self.summary
         s.reinitializations = self.pipeline.reinitializations
         s.late_updates = self.pipeline.late_updates
         s.too_late = self.pipeline.too_late
-        for worker in (self.viewer_worker, self.recorder_worker):
-            if worker:
-                worker.close()
-        self.rerun.close()
+        if self.recorder_worker:
+            self.recorder_worker.close()
         if self.recorder:
             self.recorder.close()
+            s.log_parts = list(getattr(self.recorder, "parts", [self.recorder.path]))
+        self.viewer_worker.close()
+        self.rerun.close()
+        s.viewer_warning = self.rerun.warning
         s.sink_drops = {"rerun": self.viewer_worker.dropped}
         if self.recorder_worker:
             s.sink_drops["recorder"] = self.recorder_worker.dropped
         return s
+
+
+class SplitRecorder:
+    """A raw log split into parts of at most ``part_bytes``: ``<session>.mcap``, then
+    ``<session>-002.mcap``, ... Each part starts with the config record, so each one is a
+    raw log of its own and ``hilloc replay`` takes them in order."""
+
+    def __init__(self, path: Path, part_bytes: int = LOG_PART_BYTES) -> None:
+        self.path = path
+        self.part_bytes = part_bytes
+        self.parts = [path]
+        self._config: tuple | None = None
+        self._writer = RecordingWriter(path)
+
+    def config(self, *args) -> None:
+        self._config = args
+        self._writer.config(*args)
+
+    def _next(self) -> RecordingWriter:
+        if self._writer.bytes_written >= self.part_bytes:
+            self._writer.close()
+            part = self.path.with_name(f"{self.path.stem}-{len(self.parts) + 1:03d}{self.path.suffix}")
+            self.parts.append(part)
+            self._writer = RecordingWriter(part)
+            if self._config:
+                self._writer.config(*self._config)
+        return self._writer
+
+    def scan(self, scan: LidarScan) -> None:
+        self._next().scan(scan)
+
+    def mocap(self, frame: MocapFrame) -> None:
+        self._next().mocap(frame)
+
+    def detections(self, *args) -> None:
+        self._next().detections(*args)
+
+    def step(self, message: dict, time_s: float) -> None:
+        self._next().step(message, time_s)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+class SessionNameError(ValueError):
+    """A --session name that would write outside the recordings folder or over a session."""
+
+
+def session_paths(recordings: Path, session: str) -> tuple[Path, Path]:
+    """The session's .mcap and .rrd; refuses names with a path in them and sessions that exist."""
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*", session):
+        raise SessionNameError(f"--session {session!r}: expected a plain name (letters, digits, '_', '-', '.'), "
+                               f"written as {recordings}/<name>.mcap and .rrd")  # fmt: skip
+    mcap, rrd = recordings / f"{session}.mcap", recordings / f"{session}.rrd"
+    taken = [p.name for p in (mcap, rrd) if p.exists()]
+    if taken:
+        raise SessionNameError(f"--session {session!r}: {recordings} already holds {', '.join(taken)}; "
+                               "choose another name (or move the old session away)")  # fmt: skip
+    return mcap, rrd
+
+
+class _Stop:
+    """SIGTERM (a service manager, `kill`) ends the run as Ctrl-C does: files finished,
+    summary printed. Only installable from the main thread; elsewhere a no-op."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._previous = None
+
+    def __enter__(self) -> _Stop:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        self.reason = signal.Signals(signum).name
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+class _DeviceMonitor:
+    """Turns the readers' health into events (connected, lost, cannot open: said once per
+    change, within a poll of it happening), per-second rates and the status text."""
+
+    def __init__(self, lidars: list[RPLidarReader], natnet: NatNetReader, session: Session) -> None:
+        self.lidars, self.natnet, self.session = lidars, natnet, session
+        self._said: dict[str, tuple] = {}
+        self._counts: dict[str, int] = {}
+        self._last: float | None = None
+        self.rates: dict[str, float] = {}
+
+    def poll(self, now: float) -> None:
+        healths = {r.lidar_id: r.health() for r in self.lidars}
+        healths["optitrack"] = self.natnet.health()
+        counts = {name: h.scans if name != "optitrack" else h.frames for name, h in healths.items()}
+        counts["rerun_drops"] = self.session.viewer_worker.dropped
+        if self.session.recorder_worker:
+            counts["recorder_drops"] = self.session.recorder_worker.dropped
+        if self._last is not None and now > self._last:
+            dt = now - self._last
+            self.rates = {name: (n - self._counts.get(name, 0)) / dt for name, n in counts.items()}
+            unit = {"optitrack": "frames_per_s"}
+            named = {f"{name}_{unit.get(name, 'per_s' if 'drops' in name else 'scans_per_s')}": rate
+                     for name, rate in self.rates.items()}  # fmt: skip
+            self.session.viewer_worker.put(("rates", (now, named)))
+        self._counts, self._last = counts, now
+        for name, h in healths.items():
+            state = (h.connected, None if h.connected else h.last_error)
+            if self._said.get(name) == state:
+                continue
+            previous = self._said.get(name)
+            self._said[name] = state
+            if h.connected:
+                self.session.event(f"{name}: connected" + (f" (serial {h.device_serial})"
+                                                           if getattr(h, "device_serial", None) else ""))  # fmt: skip
+            elif h.last_error and (previous is None or previous[1] != h.last_error):
+                self.session.event(f"{name}: {h.last_error}; retrying in the background", "WARN")
+
+    def text(self, summary: Summary) -> str:
+        """e.g. ``lidar1 5.5/s lidar2 DOWN lidar3 5.5/s optitrack 120/s | steps 812, inside 812/790 ...``"""
+        parts = []
+        for name in [r.lidar_id for r in self.lidars] + ["optitrack"]:
+            connected, error = self._said.get(name, (False, None))
+            rate = self.rates.get(name)
+            state = f"{rate:.1f}/s" if connected and rate is not None else "DOWN" if error else "..."
+            parts.append(f"{name} {state}")
+        inside = f"{summary.marker_contained}/{summary.checked}" if summary.checked else "-"
+        empty = self.session.pipeline.reinitializations
+        return f"{' '.join(parts)} | steps {summary.steps}, truth inside {inside}, empty sets {empty}"
 
 
 def run_live(
@@ -263,20 +440,26 @@ def run_live(
     unplug: tuple[str, float, float] | None = None,
     out=None,
     detector: DetectorConfig | None = None,
+    log_part_bytes: int = LOG_PART_BYTES,
 ) -> Summary:
-    """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
-    the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes away mid-run."""
+    """Run the service until ``duration_s`` (or Ctrl-C / SIGTERM). With ``sim``, emulators
+    stand in for the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes
+    away mid-run. ``out``: where the status line, events and the summary go."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
+    mcap_path, rrd_path = session_paths(recordings, session)
     emulators: list = []
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if sim:
-        hardware, emulators = start_emulators(hardware, calibration)
+        hardware, emulators = start_emulators(hardware, calibration, truth_log_length=SIM_TRUTH_LOG_LENGTH)
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
-    recorder = RecordingWriter(recordings / f"{session}.mcap")
+    recorder = SplitRecorder(mcap_path, log_part_bytes)
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
-    live = Session(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer, detector)
-    live.console = out
+    live = Session(hardware, calibration, rrd_path, session, recorder, viewer, detector, keep_steps=False)
+    status = StatusLine(out, f"live {session}", total=duration_s, unit=" s")
+    live.status = status
+    if live.rerun.warning:
+        status.message(f"warning: {live.rerun.warning}")
     lidars = [
         RPLidarReader(h.lidar_id, h.port, expected_serial=h.serial, scan_mode=h.scan_mode, timeout_s=1.0).start()
         for h in hardware.lidars
@@ -286,57 +469,58 @@ def run_live(
         up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
         multicast_group=hardware.natnet.multicast_group,
     ).start()  # fmt: skip
+    monitor = _DeviceMonitor(lidars, natnet, live)
     start = time.monotonic()
     unplugged = False
     last_health = start
-    try:
-        while duration_s is None or time.monotonic() - start < duration_s:
-            busy = False
-            while True:
-                try:
-                    live.mocap(natnet.frames.get_nowait())
+    with _Stop() as stop:
+        try:
+            while (duration_s is None or time.monotonic() - start < duration_s) and stop.reason is None:
+                busy = False
+                while True:
+                    try:
+                        live.mocap(natnet.frames.get_nowait())
+                        busy = True
+                    except queue.Empty:
+                        break
+                for reader in lidars:
+                    try:
+                        scan = reader.frames.get_nowait()
+                    except queue.Empty:
+                        continue
                     busy = True
-                except queue.Empty:
-                    break
-            for reader in lidars:
-                try:
-                    scan = reader.frames.get_nowait()
-                except queue.Empty:
-                    continue
-                busy = True
-                live.scan(scan, arrived=scan.t_end_s)
-            now = time.monotonic()
-            if unplug and not unplugged and now - start >= unplug[1]:
-                emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
-                unplugged = True
-            if now - last_health >= 0.5:
-                last_health = now
-                counters = {f"{r.lidar_id}_connected": float(r.health().connected) for r in lidars}
-                counters.update({f"{r.lidar_id}_scans": float(r.health().scans) for r in lidars})
-                counters["optitrack_frames"] = float(natnet.health().frames)
-                counters["rerun_drops"] = float(live.viewer_worker.dropped)
-                if live.recorder_worker:
-                    counters["recorder_drops"] = float(live.recorder_worker.dropped)
-                live.viewer_worker.put(("health", (now, counters)))
-            if not busy:
-                time.sleep(0.002)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        for reader in [*lidars, natnet]:
-            reader.stop()
-        for emulator in emulators:
-            emulator.close()
-        summary = live.close()
-        summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
-        summary.reader_errors["natnet"] = natnet.health().last_error
+                    live.scan(scan, arrived=scan.t_end_s)
+                now = time.monotonic()
+                if unplug and not unplugged and now - start >= unplug[1]:
+                    emulators[[h.lidar_id for h in hardware.lidars].index(unplug[0])].unplug(unplug[2])
+                    unplugged = True
+                if now - last_health >= 0.5:
+                    last_health = now
+                    monitor.poll(now)
+                    status.update(now - start, monitor.text(live.summary))
+                if not busy:
+                    time.sleep(0.002)
+        except KeyboardInterrupt:
+            stop.reason = "Ctrl-C"
+        finally:
+            for reader in [*lidars, natnet]:
+                reader.stop()
+            for emulator in emulators:
+                emulator.close()
+            status.update(time.monotonic() - start, monitor.text(live.summary))
+            status.close()
+            summary = live.close()
+            summary.interrupted = stop.reason
+            summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
+            summary.reader_errors["natnet"] = natnet.health().last_error
     if out:
         for line in summary.lines():
             out.write(line + "\n")
     return summary
 
 
-def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5) -> tuple[Hardware, list]:
+def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5,
+                    truth_log_length: int | None = SIM_TRUTH_LOG_LENGTH) -> tuple[Hardware, list]:  # fmt: skip
     """Emulators for every configured device, at the calibrated poses; the hardware with
     their addresses in place of the lab's."""
     scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
@@ -346,11 +530,13 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
         c = calibration.lidar(h.lidar_id)
         serial = bytes([k + 1]) * 16
         emulator = RPLidarEmulator(scene, Pose2D(c.x_m, c.y_m, c.heading_rad), serial, SIM_BEARING_NOISE_RAD,
-                                   SIM_RANGE_NOISE_M, rotation_hz=rotation_hz, seed=k)  # fmt: skip
+                                   SIM_RANGE_NOISE_M, rotation_hz=rotation_hz, seed=k,
+                                   truth_log_length=truth_log_length)  # fmt: skip
         url = emulator.start()
         emulators.append(emulator)
         lidars.append(replace(h, port=url, serial=serial.hex().upper()))
-    mocap = NatNetEmulator(scene, (EmulatedBody(hardware.natnet.robot_body, 1),), up_axis=hardware.natnet.up_axis)
+    mocap = NatNetEmulator(scene, (EmulatedBody(hardware.natnet.robot_body, 1),), up_axis=hardware.natnet.up_axis,
+                           truth_log_length=truth_log_length)
     address, port = mocap.start()
     emulators.append(mocap)
     natnet = replace(

@@ -8,6 +8,7 @@ events, empty sets) appear above the line and are never overwritten.
 
 from __future__ import annotations
 
+import re
 import time
 from typing import TextIO
 
@@ -40,9 +41,9 @@ class StatusLine:
             self._progress.start()
 
     def update(self, completed: float, text: str) -> None:
-        self._completed, self._text = completed, text
+        self._completed, self._text = min(completed, self.total) if self.total else completed, text
         if self._progress is not None:
-            self._progress.update(self._task, completed=completed, description=text)
+            self._progress.update(self._task, completed=self._completed, description=text)
         elif self.out is not None and self.clock() - self._last_plain >= self.plain_every_s:
             self._last_plain = self.clock()
             self.out.write(self._plain() + "\n")
@@ -68,3 +69,13 @@ class StatusLine:
         elif self.out is not None and self._text:
             self.out.write(self._plain() + "\n")
             self.out.flush()
+
+
+def name_lidars(text: str, lidar_ids: tuple[str, ...]) -> str:
+    """The estimator's "sensor 2" as the lab calls it ("lidar3"), for people to read."""
+
+    def lidar(match: re.Match) -> str:
+        k = int(match.group(1))
+        return lidar_ids[k] if k < len(lidar_ids) else match.group(0)
+
+    return re.sub(r"\bsensor (\d+)", lidar, text)
