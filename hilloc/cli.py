@@ -116,13 +116,14 @@ def _replay(args: argparse.Namespace) -> int:
     from hilloc.config import ConfigError
     from hilloc.live.service import replay
 
-    log = Path(args.log)
-    if not log.is_file():
-        print(f"hilloc: {log}: no such file", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else log.with_name(log.stem + "-replay.rrd")
+    logs = [Path(p) for p in args.log]
+    for log in logs:
+        if not log.is_file():
+            print(f"hilloc: {log}: no such file", file=sys.stderr)
+            return 2
+    out = Path(args.out) if args.out else logs[0].with_name(logs[0].stem + "-replay.rrd")
     try:
-        replay(log, out, args.hardware, args.calibration, out=sys.stdout)
+        replay(logs if len(logs) > 1 else logs[0], out, args.hardware, args.calibration, out=sys.stdout)
     except (ConfigError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -133,7 +134,14 @@ def _calibrate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.calibration.fit import CalibrationError
-    from hilloc.calibration.session import calibrate, check, write_report, write_toml
+    from hilloc.calibration.session import (
+        calibrate,
+        check,
+        coverage_warnings,
+        new_calibration_path,
+        write_report,
+        write_toml,
+    )
     from hilloc.config import ConfigError
 
     try:
@@ -154,10 +162,15 @@ def _calibrate(args: argparse.Namespace) -> int:
             counts = f"{f.associated} samples, {f.clutter} clutter, {f.trimmed} trimmed"
             print(f"{f.lidar_id}: pose {pose}, {bounds}, clock offset {f.clock_offset_s:+.3f} s; {counts}")
         print(f"v_max {v_max:.4f} m/s (OptiTrack jitter {1000 * jitter:.2f} mm)")
-        write_toml(Path(args.out), data, fits, v_max, jitter, args.trim_fraction)
-        report = Path(args.out).with_suffix(".report.rrd")
-        write_report(report, data, fits)
-        print(f"wrote {args.out} and the report {report} (open with `rerun {report}`)")
+        for warning in coverage_warnings(data, fits):
+            print(f"warning: {warning}", file=sys.stderr)
+        out = Path(args.out) if args.out else new_calibration_path(Path(args.logs[0]))
+        write_toml(out, data, fits, v_max, jitter, args.trim_fraction)
+        report = out.with_suffix(".report.rrd")
+        figure = write_report(report, data, fits)
+        print(f"wrote {out}, the report {report} (open with `rerun {report}`) and its plots {figure}")
+        if not args.out:
+            print(f"to use it: hilloc live --calibration {out} (or copy it over calibration/lab.toml)")
         return 0
     except (CalibrationError, ConfigError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -244,7 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Replay a raw log (recordings/<session>.mcap) through the estimator as fast as it goes; the "
         "same log and config give the same sets, bit for bit.",
     )
-    rep.add_argument("log", help="the raw log (.mcap)")
+    rep.add_argument("log", nargs="+",
+                     help="the raw log (.mcap), or the parts of a split one in order (<session>.mcap "
+                     "<session>-002.mcap ...)")  # fmt: skip
     rep.add_argument("--out", default=None, help="the .rrd to write (default: <log>-replay.rrd)")
     rep.add_argument("--hardware", default=None, help="override the hardware config recorded in the log")
     rep.add_argument("--calibration", default=None, help="override the calibration recorded in the log")
@@ -258,7 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
         "that `hilloc live` reads. Nothing is written if a check fails.",
     )
     cal.add_argument("logs", nargs="*", help="raw logs (.mcap) with OptiTrack frames and lidar scans or detections")
-    cal.add_argument("--out", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    cal.add_argument("--out", default=None,
+                     help="the TOML to write, overwritten if it exists (default: a new calibration/<first log's "
+                     "name>.toml, never over an existing file)")  # fmt: skip
     cal.add_argument(
         "--trim-fraction",
         type=float,

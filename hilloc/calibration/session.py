@@ -36,9 +36,12 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
     times: list[float] = []
     xy: list[tuple[float, float]] = []
     samples: dict[str, list] = {}
+    from hilloc.live.status import StatusLine
+
+    progress = StatusLine(out, "calibrate: reading logs", total=len(logs))
+    count = 0
     for k, log in enumerate(logs):
-        if out:
-            out.write(f"\r[{k + 1}/{len(logs)}] reading {log}")
+        progress.update(k, f"{log} ({count} messages)")
         report = ReadReport()
         messages = read_recording(log, report)
         first = next(messages, None)
@@ -57,6 +60,9 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
         backgrounds = {h.lidar_id: BackgroundModel(detector.bins) for h in hardware.lidars}
         had_truth = False
         for m in messages:
+            count += 1
+            if count % 2000 == 0:
+                progress.update(k, f"{log} ({count} messages)")
             if m.topic == MOCAP_TOPIC:
                 pose = m.payload.body(hardware.natnet.robot_body)
                 if pose is not None and pose.tracking_valid:
@@ -81,8 +87,8 @@ def collect(logs: list[Path], detector: DetectorConfig | None = None, background
                 f"{log}: no OptiTrack frames of rigid body {hardware.natnet.robot_body!r}: "
                 "calibration needs ground truth"
             )
-    if out:
-        out.write("\n")
+    progress.update(len(logs), f"{count} messages, {sum(len(v) for v in samples.values())} scans with detections")
+    progress.close()
     order = np.argsort(times, kind="stable")
     track = TruthTrack(np.asarray(times)[order], np.asarray(xy)[order])
     return Collected(hardware, calibration, track, samples, [str(p) for p in logs])
@@ -109,6 +115,62 @@ def calibrate(logs: list[Path], trim_fraction: float = 0.0, min_samples: int = 5
         fits.append(fit)
     v_max, jitter = speed_bound(data.truth)
     return data, fits, v_max, jitter
+
+
+def new_calibration_path(first_log: Path) -> Path:
+    """Where a calibration goes without ``--out``: ``calibration/<log name>.toml`` (in the
+    project), with ``-2``, ``-3``... rather than over an existing file (the committed
+    ``calibration/lab.toml`` is only replaced when ``--out`` names it)."""
+    from hilloc.config import default_path
+
+    folder = default_path("calibration")
+    candidate = folder / f"{first_log.stem}.toml"
+    k = 2
+    while candidate.exists():
+        candidate = folder / f"{first_log.stem}-{k}.toml"
+        k += 1
+    return candidate
+
+
+#: Directions are binned this finely to say how much of a lidar's view the drive covered.
+COVERAGE_BIN_DEG = 10.0
+COVERAGE_WARN_FRACTION = 0.5
+
+
+def view_coverage(data: Collected, fit: LidarFit) -> tuple[float, float, float]:
+    """(fraction covered, first, last bearing seen in degrees) of the directions from the
+    fitted lidar into the test field that the associated detections came from: the bounds
+    are measured only where the robot was driven."""
+    field = np.asarray(data.hardware.field_polygon, dtype=float)
+    # Directions (lab frame) to points sampled densely inside the field's bounding box that
+    # lie inside the field: the directions in which the lidar can see the robot at all.
+    xs = np.linspace(field[:, 0].min(), field[:, 0].max(), 60)
+    ys = np.linspace(field[:, 1].min(), field[:, 1].max(), 60)
+    grid = np.array([(x, y) for x in xs for y in ys])
+    from hilloc.geometry import ConvexPolygon
+
+    polygon = ConvexPolygon.hull(data.hardware.field_polygon)
+    inside = np.array([polygon.contains(tuple(p)) for p in grid])
+    bins = int(round(360 / COVERAGE_BIN_DEG))
+    seen_dirs = np.arctan2(grid[inside, 1] - fit.y_m, grid[inside, 0] - fit.x_m) - fit.heading_rad
+    reachable = set((np.floor((np.degrees(seen_dirs) % 360) / COVERAGE_BIN_DEG).astype(int) % bins).tolist())
+    bearings = np.degrees(fit.true_bearings_rad) % 360
+    covered = set((np.floor(bearings / COVERAGE_BIN_DEG).astype(int) % bins).tolist()) & reachable
+    signed = (bearings + 180) % 360 - 180
+    first, last = (float(signed.min()), float(signed.max())) if len(signed) else (math.nan, math.nan)
+    return (len(covered) / len(reachable) if reachable else 0.0), first, last
+
+
+def coverage_warnings(data: Collected, fits: list[LidarFit]) -> list[str]:
+    """One line per lidar whose view of the field the drive covered less than half of."""
+    lines = []
+    for fit in fits:
+        fraction, first, last = view_coverage(data, fit)
+        if fraction < COVERAGE_WARN_FRACTION:
+            lines.append(f"{fit.lidar_id}: the drive covered {100 * fraction:.0f} % of its view of the test field "
+                         f"(bearings {first:+.0f} to {last:+.0f} deg seen, in {COVERAGE_BIN_DEG:.0f} deg bins); "
+                         "its bounds hold only where the robot went: drive over more of the field")  # fmt: skip
+    return lines
 
 
 def write_toml(path: Path, data: Collected, fits: list[LidarFit], v_max: float, jitter: float,
@@ -179,28 +241,68 @@ def check(log: Path, calibration_path: Path, out: TextIO | None = None) -> dict[
     return fractions
 
 
-def write_report(path: Path, data: Collected, fits: list[LidarFit]) -> None:
-    """A Rerun recording of the calibration: per-lidar error histograms, residuals against
-    range and bearing, the fitted lidar poses and the robot's track on the map."""
-    import rerun as rr
+def write_figure(path: Path, fits: list[LidarFit]) -> None:
+    """The residuals as a person reads them: per lidar, histograms of the bearing errors
+    (degrees) and of the range errors (metres), each with its fitted bound drawn, and both
+    errors against range (does the error grow with distance?)."""
+    import matplotlib
 
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(fits), 4, figsize=(17, 3.4 * len(fits)), squeeze=False)
+    for row, f in zip(axes, fits, strict=True):
+        e_a, e_r = math.degrees(f.bearing_bound_rad), f.range_bound_m
+        bearing, rng = np.degrees(f.bearing_residuals), f.range_residuals
+        for ax, values, bound, unit, what in ((row[0], bearing, e_a, "deg", "bearing"),
+                                              (row[1], rng, e_r, "m", "range")):  # fmt: skip
+            ax.hist(values, bins=40, range=(-1.15 * bound, 1.15 * bound), color="#4a90d9")
+            for sign in (-1, 1):
+                ax.axvline(sign * bound, color="#d62728", linewidth=2)
+            ax.set_title(f"{f.lidar_id}: {what} error, bound ±{bound:.3g} {unit} (red)")
+            ax.set_xlabel(f"measured - true {what} ({unit})")
+            ax.set_ylabel("detections")
+        for ax, values, bound, unit, what in ((row[2], bearing, e_a, "deg", "bearing"),
+                                              (row[3], rng, e_r, "m", "range")):  # fmt: skip
+            ax.scatter(f.true_ranges_m, values, s=4, color="#4a90d9")
+            for sign in (-1, 1):
+                ax.axhline(sign * bound, color="#d62728", linewidth=1.5)
+            ax.set_title(f"{f.lidar_id}: {what} error against distance")
+            ax.set_xlabel("true range (m)")
+            ax.set_ylabel(f"{what} error ({unit})")
+    fig.suptitle(f"Calibration residuals of {len(fits)} lidars: every associated detection; the bounds (red) "
+                 "are what the guarantee assumes", fontsize=13)  # fmt: skip
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_report(path: Path, data: Collected, fits: list[LidarFit]) -> Path:
+    """A Rerun recording of the calibration (the fitted lidar poses and the robot's track on
+    the map, the residual plots as an image) and the plots as a PNG next to it, whose path
+    is returned."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    figure = path.with_suffix(".png")
+    write_figure(figure, fits)
     rec = rr.RecordingStream("hilloc-calibration", recording_id=path.stem)
+    if not rec.is_enabled():
+        return figure
     rec.set_sinks(rr.FileSink(str(path)))
-    track = data.truth.xy
-    rec.log("map/truth_track", rr.LineStrips3D([np.column_stack((track, np.zeros(len(track))))]), static=True)
+    rec.send_blueprint(rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial2DView(name="fitted lidar poses and the robot's track (x right, y up; m)", origin="/",
+                          contents="/map/**"),
+        rrb.Spatial2DView(name="residuals (bounds in red)", origin="/residuals"),
+        column_shares=[1, 2]), collapse_panels=True))  # fmt: skip
+    rec.log("map", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)  # lab y up on screen
+    rec.log("map/truth_track", rr.LineStrips2D([data.truth.xy], colors=[[200, 200, 200]]), static=True)
     for f in fits:
-        tip = [0.25 * math.cos(f.heading_rad), 0.25 * math.sin(f.heading_rad), 0.0]
-        rec.log(f"map/lidars/{f.lidar_id}", rr.Arrows3D(origins=[[f.x_m, f.y_m, 0.0]], vectors=[tip],
-                                                        labels=[f.lidar_id]), static=True)  # fmt: skip
-        for name, values, unit in (("bearing", np.degrees(f.bearing_residuals), "deg"),
-                                   ("range", 1000 * f.range_residuals, "mm")):  # fmt: skip
-            counts, edges = np.histogram(values, bins=30)
-            rec.log(f"errors/{f.lidar_id}/{name}_histogram_{unit}", rr.BarChart(counts), static=True)
-            note = f"30 bins from {edges[0]:.3f} to {edges[-1]:.3f} {unit}"
-            rec.log(f"errors/{f.lidar_id}/{name}_bins", rr.TextDocument(note), static=True)
-        range_plot = np.column_stack((f.true_ranges_m, 1000 * f.range_residuals))
-        rec.log(f"residuals/{f.lidar_id}/range_mm_vs_range_m", rr.Points2D(range_plot), static=True)
-        bearing_plot = np.column_stack((np.degrees(f.true_bearings_rad), np.degrees(f.bearing_residuals)))
-        rec.log(f"residuals/{f.lidar_id}/bearing_deg_vs_bearing_deg", rr.Points2D(bearing_plot), static=True)
+        tip = [0.3 * math.cos(f.heading_rad), 0.3 * math.sin(f.heading_rad)]
+        rec.log(f"map/lidars/{f.lidar_id}", rr.Arrows2D(origins=[[f.x_m, f.y_m]], vectors=[tip], labels=[f.lidar_id],
+                                                        colors=[[255, 165, 0]]), static=True)  # fmt: skip
+    rec.log("residuals", rr.EncodedImage(path=figure), static=True)
     rec.flush(timeout_sec=30.0)
     rec.disconnect()
+    return figure

@@ -126,27 +126,35 @@ class RerunSink:
         w = FOLLOW_HALF_WIDTH_M
         follow_bounds = rrb.VisualBounds2D(x_range=[-w, w], y_range=[-w, w])
         plot = rrb.PlotLegend(corner="LeftTop")
+        enc = rrb.encodings
+        columns = rrb.archetypes.TextLogColumns(
+            timeline_columns=[enc.TimelineColumn("wall_time"), enc.TimelineColumn("sensor_time", visible=False),
+                              enc.TimelineColumn("step", visible=False)],
+            text_log_columns=[enc.TextLogColumn("LogLevel"), enc.TextLogColumn("Body"),
+                              enc.TextLogColumn("EntityPath", visible=False)],
+        )
         return rrb.Blueprint(
             rrb.Horizontal(
-                rrb.Spatial2DView(name="lab map (top-down: x right, y up, m)", origin="/",
-                                  contents=["/world/**", "- /world/robot/follow"], visual_bounds=map_bounds),
                 rrb.Vertical(
-                    rrb.Spatial2DView(name=f"robot close-up ({2 * w:.1f} m wide, follows the set)",
-                                      origin="/world/robot/follow", contents=["/world/**"],
-                                      visual_bounds=follow_bounds),
-                    rrb.TextLogView(name="events (empty sets, devices)", origin="/events"),
-                    row_shares=[3, 2],
+                    rrb.Spatial2DView(name="lab map (top-down: x right, y up; metres)", origin="/",
+                                      contents=["/world/**", "- /world/robot/follow/**"], visual_bounds=map_bounds),
+                    rrb.TextLogView(name="events: empty sets, devices", origin="/events", columns=columns),
+                    row_shares=[3, 1],
                 ),
+                rrb.Spatial2DView(name=f"robot close-up ({2 * w:.1f} m across, follows the marker set)",
+                                  origin="/world/robot/follow", contents=["/world/**"],
+                                  visual_bounds=follow_bounds),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name="inside the sets? (1 = yes)", origin="/plots/containment",
+                    rrb.TimeSeriesView(name="truth inside the set? (1 = yes)", origin="/plots/containment",
                                        axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)), plot_legend=plot),
                     rrb.TimeSeriesView(name="set area (cm²)", origin="/plots/area", plot_legend=plot),
                     rrb.TimeSeriesView(name="latency scan -> sets (ms)", origin="/plots/latency", plot_legend=plot),
-                    rrb.TimeSeriesView(name="device rates (per s)", origin="/plots/rates", plot_legend=plot),
+                    rrb.TimeSeriesView(name="device rates (scans/s, frames/s)", origin="/plots/rates",
+                                       plot_legend=plot),
                 ),
-                column_shares=[5, 3, 3],
+                column_shares=[4, 3, 2],
             ),
-            rrb.TimePanel(timeline="wall_time"),
+            rrb.TimePanel(timeline="wall_time", state="collapsed"),
             collapse_panels=True,
         )  # fmt: skip
 
@@ -166,6 +174,15 @@ class RerunSink:
             u = c.position_uncertainty_m
             box = ConvexPolygon.box(c.x_m - u, c.y_m - u, c.x_m + u, c.y_m + u)
             log(f"world/lidars/{c.lidar_id}/uncertainty", rr.LineStrips2D([_loop(box)], colors=[LIDAR_ORANGE]))
+        # The close-up's legend: points fixed in the follow frame (which moves with the set),
+        # so they stay in its top-left corner; the lab map does not show them.
+        w = FOLLOW_HALF_WIDTH_M
+        names = ["marker set (bar inside)", "robot set (body inside)", "robot, OptiTrack", "detections", "scan points"]
+        colours = [MARKER_GREEN, BODY_BLUE, WHITE, DETECTION_PINK, SCAN_BLUE]
+        ys = -w + 0.05 + 0.06 * np.arange(len(names))  # the follow frame mirrors y: -w is the top
+        log("world/robot/follow/legend", rr.Points2D(np.column_stack((np.full(len(names), -w + 0.04), ys)),
+                                                     colors=colours, radii=0.012, labels=names,
+                                                     draw_order=60), static=True)  # fmt: skip
 
     def _time(self, time_s: float, step: int | None = None) -> None:
         self.rec.set_time("sensor_time", duration=time_s)
@@ -202,12 +219,13 @@ class RerunSink:
             rr.Points2D(points, radii=0.025, colors=[DETECTION_PINK], show_labels=False, draw_order=40,
                         labels=[f"{result.lidar_id} detection"] * len(points)))  # fmt: skip
         ok = result.status.ok
+        quiet = {"show_labels": False}  # named in the close-up's legend (labels would overlap)
         log("world/robot/marker_set", rr.LineStrips2D([_loop(marker)], colors=[MARKER_GREEN if ok else EMPTY_RED],
                                                       radii=rr.Radius.ui_points(2.5), labels=["marker set"],
-                                                      draw_order=50))  # fmt: skip
+                                                      draw_order=50, **quiet))  # fmt: skip
         log("world/robot/body_set", rr.LineStrips2D([_loop(state.body)], colors=[BODY_BLUE],
                                                     radii=rr.Radius.ui_points(2.0), labels=["robot set"],
-                                                    draw_order=45))  # fmt: skip
+                                                    draw_order=45, **quiet))  # fmt: skip
         if len(marker.vertices):
             cx, cy = np.mean(np.asarray(marker.vertices, dtype=float), axis=0)
             log("world/robot/follow", rr.Transform3D(translation=[cx, cy, 0.0], scale=[1.0, -1.0, 1.0]))
@@ -232,7 +250,8 @@ class RerunSink:
         self._trail.append((x, y))
         disk = _circle(x, y, self.hardware.robot_radius_m)
         log("world/robot/truth", rr.LineStrips2D([disk], colors=[WHITE], radii=rr.Radius.ui_points(1.5),
-                                                 labels=["robot (OptiTrack)"], draw_order=48))  # fmt: skip
+                                                 labels=["robot (OptiTrack)"], show_labels=False,
+                                                 draw_order=48))  # fmt: skip
         log("world/robot/truth/trail", rr.LineStrips2D([np.array(self._trail)], colors=[GREY], draw_order=10))
         log("plots/containment/marker", rr.Scalars([float(check.marker_inside)]))
         log("plots/containment/body", rr.Scalars([float(check.body_inside)]))

@@ -383,25 +383,23 @@ class _DeviceMonitor:
     def __init__(self, lidars: list[RPLidarReader], natnet: NatNetReader, session: Session) -> None:
         self.lidars, self.natnet, self.session = lidars, natnet, session
         self._said: dict[str, tuple] = {}
-        self._counts: dict[str, int] = {}
-        self._last: float | None = None
+        self._history: deque[tuple[float, dict[str, int]]] = deque()
+        self.rate_window_s = 2.0  # rates over the last 2 s: whole scans at 5.5 Hz, not 0/1 per poll
         self.rates: dict[str, float] = {}
 
     def poll(self, now: float) -> None:
         healths = {r.lidar_id: r.health() for r in self.lidars}
         healths["optitrack"] = self.natnet.health()
         counts = {name: h.scans if name != "optitrack" else h.frames for name, h in healths.items()}
-        counts["rerun_drops"] = self.session.viewer_worker.dropped
-        if self.session.recorder_worker:
-            counts["recorder_drops"] = self.session.recorder_worker.dropped
-        if self._last is not None and now > self._last:
-            dt = now - self._last
-            self.rates = {name: (n - self._counts.get(name, 0)) / dt for name, n in counts.items()}
+        self._history.append((now, counts))
+        while now - self._history[0][0] > self.rate_window_s:
+            self._history.popleft()
+        then, old = self._history[0]
+        if now > then:
+            self.rates = {name: (n - old.get(name, 0)) / (now - then) for name, n in counts.items()}
             unit = {"optitrack": "frames_per_s"}
-            named = {f"{name}_{unit.get(name, 'per_s' if 'drops' in name else 'scans_per_s')}": rate
-                     for name, rate in self.rates.items()}  # fmt: skip
+            named = {f"{name}_{unit.get(name, 'scans_per_s')}": rate for name, rate in self.rates.items()}
             self.session.viewer_worker.put(("rates", (now, named)))
-        self._counts, self._last = counts, now
         for name, h in healths.items():
             state = (h.connected, None if h.connected else h.last_error)
             if self._said.get(name) == state:
@@ -545,12 +543,29 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
     return replace(hardware, lidars=tuple(lidars), natnet=natnet), emulators
 
 
-def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
-           out=None) -> tuple[Summary, list[dict], list[dict], ReadReport]:  # fmt: skip
-    """Run the estimator offline over a raw log as fast as it goes; returns the summary, the
-    steps computed now, the steps the log recorded (if any) and the read report."""
+def _chain_parts(parts: list[Path], report: ReadReport):
+    """The messages of a split raw log's parts in order; each later part's own config record
+    (a copy of the first's) is skipped."""
+    yield from read_recording(parts[0], report)
+    for part in parts[1:]:
+        messages = read_recording(part, report)
+        first = next(messages, None)
+        if first is None or first.topic != CONFIG_TOPIC:
+            raise ValueError(f"{part}: no config record at its start; not a part of a hilloc raw log")
+        yield from messages
+
+
+def replay(
+    log: Path | list[Path], rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
+    out=None,
+) -> tuple[Summary, list[dict], list[dict], ReadReport]:
+    """Run the estimator offline over a raw log (or the parts of a split one, in order) as
+    fast as it goes; returns the summary, the steps computed now, the steps the log recorded
+    (if any) and the read report."""
+    parts = [log] if isinstance(log, Path) else list(log)
+    log = parts[0]
     report = ReadReport()
-    messages = read_recording(log, report)
+    messages = _chain_parts(parts, report)
     first = next(messages, None)
     if first is None or first.topic != CONFIG_TOPIC:
         raise ValueError(f"{log}: no config record at its start; not a hilloc raw log")
@@ -570,6 +585,7 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
     session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", None, None, detector)
     recorded: list[dict] = []
     count = 0
+    progress = StatusLine(out, f"replay {log.name}" + (f" (+{len(parts) - 1} parts)" if len(parts) > 1 else ""))
     for message in messages:
         count += 1
         if message.topic == MOCAP_TOPIC:
@@ -580,11 +596,12 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
             session.detections(*message.payload)
         elif message.topic == "/estimate/step":
             recorded.append(message.payload)
-        if out and count % 500 == 0:
-            out.write(f"\rreplayed {count} messages, {session.summary.steps} steps")
+        if count % 500 == 0:
+            progress.update(count, f"messages, {session.summary.steps} steps")
+    progress.update(count, f"messages, {session.summary.steps} steps")
+    progress.close()
     summary = session.close()
     if out:
-        out.write(f"\rreplayed {count} messages, {summary.steps} steps\n")
         for line in summary.lines():
             out.write(line + "\n")
         if report.error:
