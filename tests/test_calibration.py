@@ -83,11 +83,8 @@ def test_cli_writes_a_calibration_live_reads_and_replay_contains_the_truth(sessi
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         report = {c.entity_path for c in RrdReader(out.with_suffix(".report.rrd")).stream()}
-    assert {
-        "/map/lidars/lidar1",
-        "/errors/lidar2/bearing_histogram_deg",
-        "/residuals/lidar3/range_mm_vs_range_m",
-    } <= report
+    assert {"/map/lidars/lidar1", "/map/truth_track", "/residuals"} <= report
+    assert out.with_suffix(".report.png").stat().st_size > 50_000  # the residual plots, bounds drawn
     calibration = load_calibration(out, load_hardware("hardware/lab.toml"))
     assert calibration.provenance["recordings"] == [str(path)] and calibration.provenance["samples"]["lidar1"] > 400
     assert calibration.provenance["trimmed"] == {"lidar1": 0, "lidar2": 0, "lidar3": 0}
@@ -155,3 +152,34 @@ def test_logs_without_truth_or_from_another_lab_are_refused(tmp_path):
     write_detection_session(b, other, CALIBRATION, TRUE, BEARING, RANGE, duration_s=5)
     with pytest.raises(CalibrationError, match="from another lab"):
         calibrate([a, b])
+
+
+def test_without_out_a_new_file_is_written_never_over_the_committed_one(session, tmp_path, monkeypatch, capsys):
+    path, _ = session
+    committed = tmp_path / "calibration" / "lab.toml"
+    committed.parent.mkdir()
+    committed.write_text(CALIBRATION)
+    monkeypatch.chdir(tmp_path)
+    assert main(["calibrate", str(path)]) == 0
+    assert "wrote calibration/drive.toml" in capsys.readouterr().out
+    assert main(["calibrate", str(path)]) == 0
+    assert "wrote calibration/drive-2.toml" in capsys.readouterr().out
+    assert committed.read_text() == CALIBRATION
+    assert load_calibration(tmp_path / "calibration" / "drive-2.toml").provenance["recordings"] == [str(path)]
+
+
+def test_a_drive_that_saw_little_of_a_lidars_view_is_a_warning(session, fitted):
+    from dataclasses import replace
+
+    import numpy as np
+
+    from hilloc.calibration.session import coverage_warnings
+
+    data, fits, _, _ = fitted
+    # The session drives a 0.7 m x 0.5 m figure in a 6 m x 6 m field, around which the lidars
+    # could see the robot in every direction: each one is warned about, by name.
+    warnings = coverage_warnings(data, fits)
+    assert [w.split(":")[0] for w in warnings] == ["lidar1", "lidar2", "lidar3"]
+    assert "% of its view of the test field (bearings " in warnings[1]
+    everywhere = [replace(f, true_bearings_rad=np.linspace(-np.pi, np.pi, 400)) for f in fits]
+    assert coverage_warnings(data, everywhere) == []
