@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -34,9 +35,9 @@ SIZE = (1920, 1080)
 
 def single_views(blueprint: rrb.Blueprint) -> dict[str, rrb.Blueprint]:
     """One blueprint per view of the live layout (same names, origins and framing)."""
-    root = blueprint.root_container
-    (left, closeup, plots) = root.contents
+    (left, right) = blueprint.root_container.contents
     (lab_map, events) = left.contents
+    (closeup, plots) = right.contents
     panel = rrb.TimePanel(timeline="wall_time", state="collapsed")
     return {
         "map": rrb.Blueprint(lab_map, panel, collapse_panels=True),
@@ -49,7 +50,8 @@ def single_views(blueprint: rrb.Blueprint) -> dict[str, rrb.Blueprint]:
 def screenshot(rrd: Path, blueprint: Path | None, png: Path, display: str, wait_s: float) -> None:
     env = {**os.environ, "DISPLAY": display, "WGPU_BACKEND": "vulkan"}
     files = [str(rrd)] + ([str(blueprint)] if blueprint else [])
-    viewer = subprocess.Popen(["rerun", *files], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    viewer = subprocess.Popen(["rerun", *files], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)  # its own group: `rerun` runs the viewer as a child
     try:
         deadline = time.monotonic() + 60
         window = ""
@@ -61,10 +63,12 @@ def screenshot(rrd: Path, blueprint: Path | None, png: Path, display: str, wait_
             subprocess.run(["xdotool", "windowmove", window, "0", "0"], env=env, check=False)
             subprocess.run(["xdotool", "windowsize", window, str(SIZE[0]), str(SIZE[1])], env=env, check=False)
         time.sleep(wait_s)
+        subprocess.run(["xdotool", "mousemove", str(SIZE[0] - 1), str(SIZE[1] - 1)], env=env, check=False)
+        time.sleep(1)  # no hover tooltip in the picture
         subprocess.run(["import", "-window", "root", str(png)], env=env, check=True)
         print(f"wrote {png}")
     finally:
-        viewer.terminate()
+        os.killpg(viewer.pid, signal.SIGTERM)
         viewer.wait(timeout=20)
 
 

@@ -91,7 +91,7 @@ def _live(args: argparse.Namespace) -> int:
         hardware, calibration, hardware.path.read_text(), calibration.path.read_text(),
         recordings, args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
-        log_part_bytes=int(args.log_part_mb * 2**20),
+        log_part_bytes=int(args.log_part_mb * 2**20), rrd_part_s=60 * args.rrd_part_minutes,
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
@@ -241,6 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="session name, a plain name never reused (default: session-<date>-<time>)")
     live.add_argument("--log-part-mb", type=_positive_float, default=512,
                       help="split the raw log into parts of at most this size (default: 512 MB)")
+    live.add_argument("--rrd-part-minutes", type=_positive_float, default=5,
+                      help="start a new .rrd part this often; the SDK holds memory per part (default: 5)")
     live.add_argument(
         "--viewer",
         choices=("spawn", "connect", "none"),

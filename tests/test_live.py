@@ -29,8 +29,8 @@ ENTITIES = {
     "/plots/boundary_distance",
     "/plots/latency/step",
     "/plots/area/robot_set",
-    "/plots/rates/lidar1_scans_per_s",
-    "/plots/rates/optitrack_frames_per_s",
+    "/plots/rates/lidars/lidar1_scans_per_s",
+    "/plots/rates/optitrack/optitrack_frames_per_s",
     "/world/robot/follow",
     "/events",
 }

@@ -181,7 +181,11 @@ def test_a_long_session_splits_its_raw_log_and_replay_takes_the_parts(tmp_path):
     hardware = load_hardware(HARDWARE)
     calibration = load_calibration(CALIBRATION, hardware)
     summary = run_live(hardware, calibration, HARDWARE.read_text(), CALIBRATION.read_text(), tmp_path, 8.0,
-                       session="long", sim=True, log_part_bytes=300_000)  # fmt: skip
+                       session="long", sim=True, log_part_bytes=300_000, rrd_part_s=3.0)  # fmt: skip
+    assert len(summary.rrd_parts) >= 2 and summary.rrd_parts[1].name == "long-002.rrd"
+    for part in summary.rrd_parts:  # each part opens on its own: the scene and the layout are in it
+        assert {"/world/field", "/world/lidars/lidar2", "/world/robot/marker_set"} <= entities(part)
+    assert any("more parts" in line for line in summary.lines())
     parts = summary.log_parts
     assert len(parts) >= 3 and parts[0] == tmp_path / "long.mcap" and parts[1].name == "long-002.mcap"
     for part in parts:
@@ -192,6 +196,16 @@ def test_a_long_session_splits_its_raw_log_and_replay_takes_the_parts(tmp_path):
     _, computed, recorded_by_replay, report = replay(parts, tmp_path / "replay.rrd")
     assert report.error is None and computed == recorded == recorded_by_replay and len(computed) == summary.steps
     assert main(["replay", *map(str, parts), "--out", str(tmp_path / "cli.rrd")]) == 0
+
+
+def entities(rrd: Path) -> set[str]:
+    import warnings
+
+    from rerun.chunk import RrdReader
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return {c.entity_path for c in RrdReader(rrd).stream()}
 
 
 def test_memory_kept_by_a_long_run_is_bounded():

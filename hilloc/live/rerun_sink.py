@@ -14,12 +14,20 @@ origin at ``world/robot/follow``, a frame moved to the marker set's centre at ev
 Timelines: ``wall_time`` (the host's clock), ``sensor_time`` (the sets' own time, host
 monotonic seconds) and ``step``. A sink never changes an estimate; a viewer that cannot
 be reached is a warning, and the .rrd is written all the same.
+
+Memory: the SDK's file sink holds on to bookkeeping for every chunk it wrote until the file
+is finished (measured: ~18 MB/min at the default 0.2 s batching; ``benchmarks/bench_soak.py``).
+So chunks are batched every ``FLUSH_TICK_S`` and a long session's recording is split into
+parts of ``part_s`` seconds (``<session>.rrd``, ``<session>-002.rrd``, ...), each with the
+static scene and the layout, which the viewer opens together (``rerun <session>*.rrd``).
 """
 
 from __future__ import annotations
 
+import datetime
 import math
 import socket
+import time
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
@@ -37,12 +45,17 @@ from hilloc.live.status import name_lidars
 
 VIEWER_PORT = 9876
 DEFAULT_VIEWER_URL = f"rerun+http://127.0.0.1:{VIEWER_PORT}/proxy"
+#: Batching period of the recording stream (s): what a viewer lags by, at most.
+FLUSH_TICK_S = 0.5
+#: A recording part is finished and a new one begun after this long (s).
+RRD_PART_S = 300.0
 #: Half-width of the follow view (m): the robot disk (r = 0.12 m) and its sets fill a third of it.
 FOLLOW_HALF_WIDTH_M = 0.45
 
 GREY, WHITE = [130, 130, 130], [245, 245, 245]
 MARKER_GREEN, EMPTY_RED, BODY_BLUE = [40, 210, 90], [235, 50, 50], [70, 150, 255]
 LIDAR_ORANGE, SCAN_BLUE, DETECTION_PINK = [255, 165, 0], [110, 150, 220], [255, 60, 200]
+DOT = rr.Radius.ui_points(5.0)  # the same size on screen at every zoom (map and close-up)
 
 
 def _loop(polygon: ConvexPolygon) -> np.ndarray:
@@ -81,6 +94,8 @@ class RerunSink:
         url: str | None = None,
         memory_limit: str = "1GB",
         trail_length: int = 600,
+        part_s: float = RRD_PART_S,
+        clock=time.monotonic,
     ) -> None:
         self.rrd_path = Path(rrd_path)
         self.hardware = hardware
@@ -88,7 +103,11 @@ class RerunSink:
         self.lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
         self.warning: str | None = None
         self.viewer_url: str | None = None
-        self.rec = rr.RecordingStream("hilloc", recording_id=session)
+        self.parts = [self.rrd_path]
+        self.part_s = part_s
+        self.clock = clock
+        batching = rr.ChunkBatcherConfig(flush_tick=datetime.timedelta(seconds=FLUSH_TICK_S))
+        self.rec = rr.RecordingStream("hilloc", recording_id=session, batcher_config=batching)
         self.enabled = self.rec.is_enabled()
         self._trail: deque[tuple[float, float]] = deque(maxlen=trail_length)
         self._wall_offset_s: float | None = None  # wall clock minus monotonic clock
@@ -112,6 +131,7 @@ class RerunSink:
                 self.viewer_url = url
             else:
                 self.warning = f"no Rerun viewer at {url} ({why}); recording to {self.rrd_path} only"
+        self._part_started = clock()
         self.rec.set_sinks(*sinks)
         self.rec.send_blueprint(self.blueprint(hardware))
         self._static()
@@ -136,23 +156,31 @@ class RerunSink:
         return rrb.Blueprint(
             rrb.Horizontal(
                 rrb.Vertical(
-                    rrb.Spatial2DView(name="lab map (top-down: x right, y up; metres)", origin="/",
-                                      contents=["/world/**", "- /world/robot/follow/**"], visual_bounds=map_bounds),
+                    rrb.Spatial2DView(name="lab map: test field (grey), lidars (orange), robot; x right, y up, m",
+                                      origin="/", contents=["/world/**", "- /world/robot/follow/**"],
+                                      visual_bounds=map_bounds),
                     rrb.TextLogView(name="events: empty sets, devices", origin="/events", columns=columns),
                     row_shares=[3, 1],
                 ),
-                rrb.Spatial2DView(name=f"robot close-up ({2 * w:.1f} m across, follows the marker set)",
-                                  origin="/world/robot/follow", contents=["/world/**"],
-                                  visual_bounds=follow_bounds),
                 rrb.Vertical(
-                    rrb.TimeSeriesView(name="truth inside the set? (1 = yes)", origin="/plots/containment",
-                                       axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)), plot_legend=plot),
-                    rrb.TimeSeriesView(name="set area (cm²)", origin="/plots/area", plot_legend=plot),
-                    rrb.TimeSeriesView(name="latency scan -> sets (ms)", origin="/plots/latency", plot_legend=plot),
-                    rrb.TimeSeriesView(name="device rates (scans/s, frames/s)", origin="/plots/rates",
-                                       plot_legend=plot),
+                    rrb.Spatial2DView(name=f"robot close-up ({2 * w:.1f} m across, follows the marker set)",
+                                      origin="/world/robot/follow", contents=["/world/**"],
+                                      visual_bounds=follow_bounds),
+                    rrb.Grid(
+                        rrb.TimeSeriesView(name="truth inside the set? (1 = yes)", origin="/plots/containment",
+                                           axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)), plot_legend=plot),
+                        rrb.TimeSeriesView(name="set area (cm²)", origin="/plots/area", plot_legend=plot),
+                        rrb.TimeSeriesView(name="latency scan -> sets (ms)", origin="/plots/latency",
+                                           plot_legend=plot),
+                        rrb.TimeSeriesView(name="lidar scans/s", origin="/plots/rates/lidars", plot_legend=plot,
+                                           axis_y=rrb.ScalarAxis(range=(0.0, 15.0))),
+                        rrb.TimeSeriesView(name="OptiTrack frames/s", origin="/plots/rates/optitrack",
+                                           plot_legend=plot, axis_y=rrb.ScalarAxis(range=(0.0, 260.0))),
+                        grid_columns=3,
+                    ),
+                    row_shares=[3, 2],
                 ),
-                column_shares=[4, 3, 2],
+                column_shares=[1, 1],
             ),
             rrb.TimePanel(timeline="wall_time", state="collapsed"),
             collapse_panels=True,
@@ -162,11 +190,11 @@ class RerunSink:
         log = self.rec.log
         log("world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)  # lab y up on screen
         field = ConvexPolygon.hull(self.hardware.field_polygon)
-        log("world/field", rr.LineStrips2D([_loop(field)], colors=[GREY], labels=["test field"], draw_order=1),
-            static=True)  # fmt: skip
+        log("world/field", rr.LineStrips2D([_loop(field)], colors=[GREY], labels=["test field"], show_labels=False,
+                                           draw_order=1), static=True)  # fmt: skip
         for c in self.calibration.lidars:
             here = [[c.x_m, c.y_m]]
-            log(f"world/lidars/{c.lidar_id}", rr.Points2D(here, radii=0.06, labels=[c.lidar_id], colors=[LIDAR_ORANGE],
+            log(f"world/lidars/{c.lidar_id}", rr.Points2D(here, radii=DOT, labels=[c.lidar_id], colors=[LIDAR_ORANGE],
                                                           draw_order=30), static=True)  # fmt: skip
             heading = [[0.4 * math.cos(c.heading_rad), 0.4 * math.sin(c.heading_rad)]]
             log(f"world/lidars/{c.lidar_id}/heading", rr.Arrows2D(origins=here, vectors=heading, colors=[LIDAR_ORANGE],
@@ -181,10 +209,26 @@ class RerunSink:
         colours = [MARKER_GREEN, BODY_BLUE, WHITE, DETECTION_PINK, SCAN_BLUE]
         ys = -w + 0.05 + 0.06 * np.arange(len(names))  # the follow frame mirrors y: -w is the top
         log("world/robot/follow/legend", rr.Points2D(np.column_stack((np.full(len(names), -w + 0.04), ys)),
-                                                     colors=colours, radii=0.012, labels=names,
+                                                     colors=colours, radii=DOT, labels=names,
                                                      draw_order=60), static=True)  # fmt: skip
 
+    def _next_part(self) -> None:
+        """Finish the current .rrd and go on in a new one once it covers ``part_s``."""
+        if self.clock() - self._part_started < self.part_s:
+            return
+        self._part_started = self.clock()
+        path = self.rrd_path.with_name(f"{self.rrd_path.stem}-{len(self.parts) + 1:03d}{self.rrd_path.suffix}")
+        self.parts.append(path)
+        sinks: list = [rr.FileSink(str(path))]
+        if self.viewer_url:
+            sinks.append(rr.GrpcSink(self.viewer_url))
+        self.rec.set_sinks(*sinks)
+        # Each part stands alone: the layout (not made active: a viewer keeps the user's) and the scene.
+        self.rec.send_blueprint(self.blueprint(self.hardware), make_active=False)
+        self._static()
+
     def _time(self, time_s: float, step: int | None = None) -> None:
+        self._next_part()
         self.rec.set_time("sensor_time", duration=time_s)
         if self._wall_offset_s is not None:
             self.rec.set_time("wall_time", timestamp=time_s + self._wall_offset_s)
@@ -201,7 +245,7 @@ class RerunSink:
         points = np.column_stack((c.x_m + scan.ranges_m * np.cos(world), c.y_m + scan.ranges_m * np.sin(world)))
         self._time(scan.t_end_s)
         self.rec.log(f"world/lidars/{scan.lidar_id}/scan",
-                     rr.Points2D(points, radii=0.012, colors=[SCAN_BLUE], draw_order=5))  # fmt: skip
+                     rr.Points2D(points, radii=rr.Radius.ui_points(2.0), colors=[SCAN_BLUE], draw_order=5))  # fmt: skip
 
     def step(self, result: StepResult, latency_s: float | None) -> None:
         """The sets after a step, as soon as they are computed."""
@@ -216,7 +260,7 @@ class RerunSink:
         points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w)]
                   for d, w in zip(result.detections, world, strict=True)]  # fmt: skip
         log(f"world/lidars/{result.lidar_id}/detections",
-            rr.Points2D(points, radii=0.025, colors=[DETECTION_PINK], show_labels=False, draw_order=40,
+            rr.Points2D(points, radii=DOT, colors=[DETECTION_PINK], show_labels=False, draw_order=40,
                         labels=[f"{result.lidar_id} detection"] * len(points)))  # fmt: skip
         ok = result.status.ok
         quiet = {"show_labels": False}  # named in the close-up's legend (labels would overlap)
@@ -263,7 +307,8 @@ class RerunSink:
             return
         self._time(time_s)
         for name, value in rates.items():
-            self.rec.log(f"plots/rates/{name}", rr.Scalars([float(value)]))
+            kind = "optitrack" if name.startswith("optitrack") else "lidars"
+            self.rec.log(f"plots/rates/{kind}/{name}", rr.Scalars([float(value)]))
 
     def event(self, text: str, level: str = "INFO", time_s: float | None = None) -> None:
         """A line in the events panel (device connected or lost, empty set)."""

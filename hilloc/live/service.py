@@ -67,6 +67,7 @@ class Summary:
     latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCIES_KEPT))
     reader_errors: dict[str, str | None] = field(default_factory=dict)
     rrd_path: Path | None = None
+    rrd_parts: list[Path] = field(default_factory=list)
     log_path: Path | None = None
     log_parts: list[Path] = field(default_factory=list)
     viewer_warning: str | None = None
@@ -78,6 +79,8 @@ class Summary:
         raw = f"raw log {parts[0] if parts else None}" + (
             f" (+ {len(parts) - 1} more parts, to {parts[-1].name})" if len(parts) > 1 else "")
         rrd = f"recording {self.rrd_path}" if self.rrd_path else "no .rrd recording"
+        if len(self.rrd_parts) > 1:
+            rrd += f" (+ {len(self.rrd_parts) - 1} more parts, to {self.rrd_parts[-1].name})"
         return ([f"stopped by {self.interrupted}"] if self.interrupted else []) + [
             f"steps {self.steps}; checked against OptiTrack {self.checked}: marker inside {self.marker_contained}, "
             f"robot disk inside {self.body_contained}",
@@ -177,13 +180,14 @@ class Session:
         viewer: str | None,
         detector: DetectorConfig | None,
         keep_steps: bool = True,
+        rrd_part_s: float | None = None,
     ) -> None:
-        from hilloc.live.rerun_sink import RerunSink  # rerun is heavy: imported where used
+        from hilloc.live.rerun_sink import RRD_PART_S, RerunSink  # rerun is heavy: imported where used
 
         self.hardware = hardware
         self.pipeline = LabPipeline(hardware, calibration, detector)
         self.truth = Truth(hardware.natnet.robot_body)
-        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer)
+        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer, part_s=rrd_part_s or RRD_PART_S)
         self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
                                log_path=recorder.path if recorder else None,
                                viewer_warning=self.rerun.warning)  # fmt: skip
@@ -290,6 +294,7 @@ class Session:
         self.viewer_worker.close()
         self.rerun.close()
         s.viewer_warning = self.rerun.warning
+        s.rrd_parts = list(self.rerun.parts) if self.rerun.enabled else []
         s.sink_drops = {"rerun": self.viewer_worker.dropped}
         if self.recorder_worker:
             s.sink_drops["recorder"] = self.recorder_worker.dropped
@@ -439,6 +444,7 @@ def run_live(
     out=None,
     detector: DetectorConfig | None = None,
     log_part_bytes: int = LOG_PART_BYTES,
+    rrd_part_s: float | None = None,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C / SIGTERM). With ``sim``, emulators
     stand in for the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes
@@ -453,7 +459,8 @@ def run_live(
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
     recorder = SplitRecorder(mcap_path, log_part_bytes)
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
-    live = Session(hardware, calibration, rrd_path, session, recorder, viewer, detector, keep_steps=False)
+    live = Session(hardware, calibration, rrd_path, session, recorder, viewer, detector, keep_steps=False,
+                   rrd_part_s=rrd_part_s)  # fmt: skip
     status = StatusLine(out, f"live {session}", total=duration_s, unit=" s")
     live.status = status
     if live.rerun.warning:
