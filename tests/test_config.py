@@ -119,3 +119,39 @@ def test_cli_check_exit_codes(tmp_path, capsys, monkeypatch):
     shutil.copytree(ROOT / "calibration", lab_dir / "calibration")
     monkeypatch.chdir(lab_dir)
     assert main(["config", "check"]) == 0
+
+
+@pytest.mark.parametrize(
+    ("source", "old", "new", "message"),
+    [
+        (HARDWARE, 'scan_mode = "standard"', 'serail = "0A"\nscan_mode = "standard"',
+         "lidars[0].serail: unknown key; did you mean 'serial'?"),
+        (HARDWARE, 'server = "127.0.0.1"', 'multicast_grup = "239.255.42.99"\nserver = "127.0.0.1"',
+         "natnet.multicast_grup: unknown key; did you mean 'multicast_group'?"),
+        (HARDWARE, "[robot]", "[extra]\nanswer = 42\n\n[robot]", "extra: unknown key; known keys: lab, lidars"),
+        (CALIBRATION, "range_bound_m = 0.073", "range_bound_m = 0.073\nrange_bonud_m = 0.05",
+         "lidars[0].range_bonud_m: unknown key; did you mean 'range_bound_m'?"),
+        (CALIBRATION, "max_speed_mps = 0.10", "max_speed_mps = 0.10\nmax_sped = 1", "robot.max_sped: unknown key"),
+    ],
+)  # fmt: skip
+def test_unknown_keys_are_refused_with_a_suggestion(tmp_path, source, old, new, message):
+    path = edited(tmp_path, source, old, new)
+    with pytest.raises(ConfigError) as e:
+        load_hardware(path) if source == HARDWARE else load_calibration(path)
+    assert str(e.value).startswith(f"{path}: ") and message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_hardware_readme_names_the_schemas_keys():
+    readme = (ROOT / "hardware" / "README.md").read_text() + (ROOT / "hardware" / "99-hilloc-rplidar.rules").read_text()
+    assert "expected_serial" not in readme and "`serial`" in readme
+    assert "multicast_group" in readme and "up_axis" in readme
+
+
+def test_config_check_works_from_any_folder_and_warns_of_missing_ports(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no hardware/ or calibration/ here: the project's files are used
+    assert main(["config", "check"]) == 0
+    captured = capsys.readouterr()
+    assert str(HARDWARE) in captured.out and str(CALIBRATION) in captured.out
+    warnings = captured.err.strip().splitlines()
+    assert len(warnings) == 3 and warnings[0].startswith("warning: ")
+    assert "lidar1: port /dev/rplidar-1 does not exist right now" in warnings[0]
