@@ -5,8 +5,9 @@
 Runs the live service against the emulated lab in this process (as `hilloc live --sim`
 does, no viewer, .rrd and raw log written to a temporary folder), prints the resident set
 size (RSS) every minute and, at the end, the growth per hour after the first minute (the
-slope of a least-squares line through the samples from minute 1 on) and the total.
-Target: < 20 MB/h. ``--tracemalloc`` also prints the ten source lines whose allocations
+slope of a least-squares line through the samples from minute 1 on) and the peak. The
+.rrd is split into 5-minute parts (``RRD_PART_S``), so RSS is a saw-tooth of that period:
+a 30-minute run spans six teeth. Target: < 20 MB/h. ``--tracemalloc`` also prints the ten source lines whose allocations
 grew most between minute 1 and the end (slower; for finding a leak, not for the figure).
 """
 
@@ -76,7 +77,8 @@ def main() -> None:
           f"raw log {raw_mb:.0f} MB in {len(summary.log_parts)} part(s)")  # fmt: skip
     verdict = "meets" if slope < TARGET_MB_PER_H else "MISSES"
     print(f"RSS {rss[0]:.1f} MB at start, {rss[after][0]:.1f} MB after the first minute, {rss[-1]:.1f} MB at the "
-          f"end; growth after the first minute {slope:+.1f} MB/h ({verdict} the target < {TARGET_MB_PER_H:.0f} MB/h)")
+          f"end, {rss[after].max():.1f} MB at most after the first minute; growth after the first minute "
+          f"{slope:+.1f} MB/h ({verdict} the target < {TARGET_MB_PER_H:.0f} MB/h)")
     if args.tracemalloc and "first" in snapshots:
         print("largest growth by source line since minute 1:")
         for stat in tracemalloc.take_snapshot().compare_to(snapshots["first"], "lineno")[:10]:
