@@ -193,8 +193,9 @@ def test_a_long_session_splits_its_raw_log_and_replay_takes_the_parts(tmp_path):
         assert messages[0].topic == CONFIG_TOPIC  # each part stands alone
         assert part.stat().st_size < 300_000 + 200_000  # bounded: a part ends after the message that fills it
     recorded = [s for p in parts for s in steps_in(p)[0]]
-    _, computed, recorded_by_replay, report = replay(parts, tmp_path / "replay.rrd")
+    replayed, computed, recorded_by_replay, report = replay(parts, tmp_path / "replay.rrd")
     assert report.error is None and computed == recorded == recorded_by_replay and len(computed) == summary.steps
+    assert replayed.sink_drops == {"rerun": 0}  # offline: back-pressure, nothing dropped
     assert main(["replay", *map(str, parts), "--out", str(tmp_path / "cli.rrd")]) == 0
 
 

@@ -94,17 +94,22 @@ class Summary:
 
 
 class _Worker:
-    """A sink behind a bounded queue in its own thread; drops (and counts) when full."""
+    """A sink behind a bounded queue in its own thread; drops (and counts) when full, or
+    with ``wait`` (offline: replay) waits for room, so nothing is dropped."""
 
-    def __init__(self, name: str, handle, size: int) -> None:
+    def __init__(self, name: str, handle, size: int, wait: bool = False) -> None:
         self.queue: queue.Queue = queue.Queue(maxsize=size)
         self.handle = handle
+        self.wait = wait
         self.dropped = 0
         self.error: str | None = None
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     def put(self, item) -> None:
+        if self.wait:
+            self.queue.put(item)
+            return
         try:
             self.queue.put_nowait(item)
         except queue.Full:
@@ -168,7 +173,8 @@ def step_message(result: StepResult) -> dict:
 
 class Session:
     """Pipeline + truth + sinks, fed frame by frame (live or replay). ``keep_steps``: keep
-    every step's message in ``steps`` (replay compares them; a live run does not keep them)."""
+    every step's message in ``steps`` (replay compares them; a live run does not keep them).
+    ``offline``: the sinks apply back-pressure instead of dropping (replay)."""
 
     def __init__(
         self,
@@ -181,6 +187,7 @@ class Session:
         detector: DetectorConfig | None,
         keep_steps: bool = True,
         rrd_part_s: float | None = None,
+        offline: bool = False,
     ) -> None:
         from hilloc.live.rerun_sink import RRD_PART_S, RerunSink  # rerun is heavy: imported where used
 
@@ -191,9 +198,9 @@ class Session:
         self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
                                log_path=recorder.path if recorder else None,
                                viewer_warning=self.rerun.warning)  # fmt: skip
-        self.viewer_worker = _Worker("rerun-sink", self._log, 512)
+        self.viewer_worker = _Worker("rerun-sink", self._log, 512, wait=offline)
         self.recorder = recorder
-        self.recorder_worker = _Worker("recorder", self._record, 8192) if recorder else None
+        self.recorder_worker = _Worker("recorder", self._record, 8192, wait=offline) if recorder else None
         self.keep_steps = keep_steps
         self.steps: list[dict] = []
         self.status: StatusLine | None = None  # where empty-set events are said as they happen
@@ -589,7 +596,7 @@ def replay(
     if config.get("sim"):
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
-    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", None, None, detector)
+    session = Session(hardware, calibration, rrd_path, f"replay-{log.stem}", None, None, detector, offline=True)
     recorded: list[dict] = []
     count = 0
     progress = StatusLine(out, f"replay {log.name}" + (f" (+{len(parts) - 1} parts)" if len(parts) > 1 else ""))
