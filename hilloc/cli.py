@@ -92,6 +92,7 @@ def _live(args: argparse.Namespace) -> int:
         recordings, args.duration, session=args.session,
         viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
         log_part_bytes=int(args.log_part_mb * 2**20), rrd_part_s=60 * args.rrd_part_minutes,
+        viewer_url=args.viewer_url,
     )  # fmt: skip
     contained = summary.marker_contained == summary.checked and summary.body_contained == summary.checked
     return 0 if contained and summary.steps > 0 else 1
@@ -249,6 +250,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="spawn a Rerun viewer, connect to a running one, or none (default: spawn if there is a screen)",
     )
+    live.add_argument("--viewer-url", default=None,
+                      help="with --viewer connect: the viewer's address (default: rerun+http://127.0.0.1:9876/proxy)")
     live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
                       help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
     live.set_defaults(handler=_live)

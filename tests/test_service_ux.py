@@ -48,16 +48,9 @@ def test_an_unreachable_viewer_is_one_warning_and_never_touches_the_run(tmp_path
     assert viewer_reachable(url) is not None
     hardware = load_hardware(HARDWARE)
     calibration = load_calibration(CALIBRATION, hardware)
-    from hilloc.live import rerun_sink
-
     out = io.StringIO()
-    original = rerun_sink.DEFAULT_VIEWER_URL
-    rerun_sink.DEFAULT_VIEWER_URL = url
-    try:
-        summary = run_live(hardware, calibration, HARDWARE.read_text(), CALIBRATION.read_text(), tmp_path, 4.0,
-                           session="noviewer", viewer="connect", sim=True, out=out)  # fmt: skip
-    finally:
-        rerun_sink.DEFAULT_VIEWER_URL = original
+    summary = run_live(hardware, calibration, HARDWARE.read_text(), CALIBRATION.read_text(), tmp_path, 4.0,
+                       session="noviewer", viewer="connect", viewer_url=url, sim=True, out=out)  # fmt: skip
     text = out.getvalue()
     warnings = [line for line in text.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and url in warnings[0] and "recording to" in warnings[0]

@@ -117,7 +117,7 @@ class RerunSink:
         self.rrd_path.parent.mkdir(parents=True, exist_ok=True)
         sinks: list = [rr.FileSink(str(self.rrd_path))]
         if viewer == "spawn":
-            url = DEFAULT_VIEWER_URL
+            url = DEFAULT_VIEWER_URL  # a spawned viewer listens on the default port
             if viewer_reachable(url) is not None:  # else a viewer is already there: use it
                 try:
                     self.rec.spawn(port=VIEWER_PORT, connect=False, memory_limit=memory_limit)

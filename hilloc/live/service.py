@@ -188,13 +188,15 @@ class Session:
         keep_steps: bool = True,
         rrd_part_s: float | None = None,
         offline: bool = False,
+        viewer_url: str | None = None,
     ) -> None:
         from hilloc.live.rerun_sink import RRD_PART_S, RerunSink  # rerun is heavy: imported where used
 
         self.hardware = hardware
         self.pipeline = LabPipeline(hardware, calibration, detector)
         self.truth = Truth(hardware.natnet.robot_body)
-        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer, part_s=rrd_part_s or RRD_PART_S)
+        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer, url=viewer_url,
+                               part_s=rrd_part_s or RRD_PART_S)  # fmt: skip
         self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
                                log_path=recorder.path if recorder else None,
                                viewer_warning=self.rerun.warning)  # fmt: skip
@@ -452,6 +454,7 @@ def run_live(
     detector: DetectorConfig | None = None,
     log_part_bytes: int = LOG_PART_BYTES,
     rrd_part_s: float | None = None,
+    viewer_url: str | None = None,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C / SIGTERM). With ``sim``, emulators
     stand in for the devices. ``unplug`` = (lidar id, at s, for s): an emulated lidar goes
@@ -467,7 +470,7 @@ def run_live(
     recorder = SplitRecorder(mcap_path, log_part_bytes)
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
     live = Session(hardware, calibration, rrd_path, session, recorder, viewer, detector, keep_steps=False,
-                   rrd_part_s=rrd_part_s)  # fmt: skip
+                   rrd_part_s=rrd_part_s, viewer_url=viewer_url)  # fmt: skip
     status = StatusLine(out, f"live {session}", total=duration_s, unit=" s")
     live.status = status
     if live.rerun.warning:
