@@ -28,6 +28,7 @@ class StatusLine:
         self.plain_every_s = plain_every_s
         self.clock = clock
         self._last_plain = clock()
+        self._printed = ""
         self._progress: Progress | None = None
         self._text = ""
         self._completed = 0.0
@@ -46,8 +47,7 @@ class StatusLine:
             self._progress.update(self._task, completed=self._completed, description=text)
         elif self.out is not None and self.clock() - self._last_plain >= self.plain_every_s:
             self._last_plain = self.clock()
-            self.out.write(self._plain() + "\n")
-            self.out.flush()
+            self._write_plain()
 
     def _plain(self) -> str:
         if self.total:
@@ -66,9 +66,13 @@ class StatusLine:
         if self._progress is not None:
             self._progress.update(self._task, completed=self._completed, description=self._text)
             self._progress.stop()
-        elif self.out is not None and self._text:
-            self.out.write(self._plain() + "\n")
-            self.out.flush()
+        elif self.out is not None and self._text and self._plain() != self._printed:
+            self._write_plain()
+
+    def _write_plain(self) -> None:
+        self._printed = self._plain()
+        self.out.write(self._printed + "\n")
+        self.out.flush()
 
 
 def name_lidars(text: str, lidar_ids: tuple[str, ...]) -> str:
