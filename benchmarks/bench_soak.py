@@ -5,7 +5,8 @@
 Runs the live service against the emulated lab in this process (as `hilloc live --sim`
 does, no viewer, .rrd and raw log written to a temporary folder), prints the resident set
 size (RSS) every minute and, at the end, the growth per hour after the first minute (the
-slope of a least-squares line through the samples from minute 1 on) and the peak. The
+slope of a least-squares line through the samples taken while running, from minute 1 on),
+the peak, and the trend of each .rrd part's peak. The
 .rrd is split into 5-minute parts (``RRD_PART_S``), so RSS is a saw-tooth of that period:
 a 30-minute run spans six teeth. Target: < 20 MB/h. ``--tracemalloc`` also prints the ten source lines whose allocations
 grew most between minute 1 and the end (slower; for finding a leak, not for the figure).
@@ -14,6 +15,7 @@ grew most between minute 1 and the end (slower; for finding a leak, not for the 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import tempfile
 import threading
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from hilloc.config import default_path, load_calibration, load_hardware
+from hilloc.live.rerun_sink import RRD_PART_S
 from hilloc.live.service import run_live
 
 TARGET_MB_PER_H = 20.0
@@ -67,18 +70,24 @@ def main() -> None:
                            Path(out), 60 * args.minutes, session="soak", sim=True)  # fmt: skip
         done.set()
         sampler.join()
-        samples.append((time.monotonic() - start, rss_mb()))
-        print(f"{samples[-1][0] / 60:6.1f} min  RSS {samples[-1][1]:7.1f} MB (end)")
+        closed = rss_mb()  # after shutdown (files finished): not a running service's figure
         raw_mb = sum(p.stat().st_size for p in summary.log_parts) / 2**20
     t, rss = np.array(samples).T
     after = t >= min(60.0, t[-1] / 2)
     slope = np.polyfit(t[after] / 3600, rss[after], 1)[0] if after.sum() >= 2 else float("nan")
+    # RSS is a saw-tooth of the .rrd part period: the trend of each part's peak is the robust figure.
+    part_s = RRD_PART_S
+    peaks = [(k * part_s, rss[(t >= k * part_s) & (t < (k + 1) * part_s)].max())
+             for k in range(1, int(t[-1] // part_s) + 1) if ((t >= k * part_s) & (t < (k + 1) * part_s)).any()]
+    peak_slope = np.polyfit([a / 3600 for a, _ in peaks], [b for _, b in peaks], 1)[0] if len(peaks) >= 2 else math.nan
     print(f"steps {summary.steps}, checked {summary.checked}, marker inside {summary.marker_contained}; "
-          f"raw log {raw_mb:.0f} MB in {len(summary.log_parts)} part(s)")  # fmt: skip
+          f"raw log {raw_mb:.0f} MB in {len(summary.log_parts)} part(s), .rrd in {len(summary.rrd_parts)} part(s)")
     verdict = "meets" if slope < TARGET_MB_PER_H else "MISSES"
     print(f"RSS {rss[0]:.1f} MB at start, {rss[after][0]:.1f} MB after the first minute, {rss[-1]:.1f} MB at the "
-          f"end, {rss[after].max():.1f} MB at most after the first minute; growth after the first minute "
-          f"{slope:+.1f} MB/h ({verdict} the target < {TARGET_MB_PER_H:.0f} MB/h)")
+          f"last sample, {rss[after].max():.1f} MB at most after the first minute ({closed:.1f} MB after shutdown)")
+    print(f"growth after the first minute: {slope:+.1f} MB/h (least squares, {verdict} the target "
+          f"< {TARGET_MB_PER_H:.0f} MB/h); peaks of the {part_s / 60:.0f}-minute parts {peak_slope:+.1f} MB/h "
+          f"({', '.join(f'{b:.0f}' for _, b in peaks)} MB)")
     if args.tracemalloc and "first" in snapshots:
         print("largest growth by source line since minute 1:")
         for stat in tracemalloc.take_snapshot().compare_to(snapshots["first"], "lineno")[:10]:
