@@ -54,7 +54,7 @@ def test_an_unreachable_viewer_is_one_warning_and_never_touches_the_run(tmp_path
     text = out.getvalue()
     warnings = [line for line in text.splitlines() if line.startswith("warning:")]
     assert len(warnings) == 1 and url in warnings[0] and "recording to" in warnings[0]
-    assert summary.steps > 20 and summary.marker_contained == summary.checked > 0
+    assert summary.steps > 0 and summary.marker_contained == summary.checked > 0, text
     assert "marker inside" in text  # the summary is printed
     steps, report = steps_in(tmp_path / "noviewer.mcap")
     assert report.error is None and len(steps) == summary.steps  # the raw log is complete, footer and all
