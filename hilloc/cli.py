@@ -18,11 +18,10 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _config_check(args: argparse.Namespace) -> int:
-    from hilloc.config import ConfigError, load_calibration, load_hardware
+    from hilloc.config import ConfigError, missing_ports
 
     try:
-        hardware = load_hardware(args.hardware)
-        calibration = load_calibration(args.calibration, hardware)
+        hardware, calibration = _load_config(args)
     except ConfigError as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -38,15 +37,25 @@ def _config_check(args: argparse.Namespace) -> int:
         )
     source = calibration.provenance.get("source", "not recorded")
     print(f"{calibration.path}: v_max {calibration.max_speed_mps:.3f} m/s; source: {source}")
+    for lidar in missing_ports(hardware):
+        port = next(h.port for h in hardware.lidars if h.lidar_id == lidar)
+        print(f"warning: {hardware.path}: {lidar}: port {port} does not exist right now "
+              "(lidar unplugged, or the udev rule of hardware/README.md not installed)", file=sys.stderr)  # fmt: skip
     return 0
 
 
 def _load_config(args: argparse.Namespace):
     from hilloc.config import load_calibration, load_hardware
 
-    hardware = load_hardware(args.hardware)
-    calibration = load_calibration(args.calibration, hardware)
+    hardware = load_hardware(args.hardware or default_path("hardware/lab.toml"))
+    calibration = load_calibration(args.calibration or default_path("calibration/lab.toml"), hardware)
     return hardware, calibration
+
+
+def default_path(relative: str):
+    from hilloc.config import default_path
+
+    return default_path(relative)
 
 
 def _default_viewer() -> str:
@@ -59,9 +68,14 @@ def _live(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.config import ConfigError
-    from hilloc.live.service import run_live
+    from hilloc.live.service import SessionNameError, run_live, session_paths
 
     try:
+        recordings = Path(args.recordings or default_path("recordings"))
+        if recordings.exists() and not recordings.is_dir():
+            raise ConfigError(f"--recordings {recordings}: a file, expected a folder for the session's files")
+        if args.sim_unplug and not args.sim:
+            raise ConfigError("--sim-unplug unplugs an emulated lidar: it needs --sim")
         hardware, calibration = _load_config(args)
         unplug = None
         if args.sim_unplug:
@@ -77,7 +91,9 @@ def _live(args: argparse.Namespace) -> int:
         if args.transport == "zenoh" and not args.sim and hardware.transport is None:
             raise ConfigError(f"{hardware.path}: transport: missing; --transport zenoh needs a [transport] table "
                               "with the endpoints of the nodes (or try --sim)")  # fmt: skip
-    except ConfigError as e:
+        if args.session:
+            session_paths(recordings, args.session)  # refused before any device is opened
+    except (ConfigError, SessionNameError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
     from hilloc.transport.zenoh_bus import TransportError
@@ -86,10 +102,12 @@ def _live(args: argparse.Namespace) -> int:
     try:
         summary = run_live(
             hardware, calibration, hardware_text, Path(args.calibration).read_text(),
-            Path(args.recordings), args.duration, session=args.session,
+            recordings, args.duration, session=args.session,
             viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
             transport=args.transport,
             summary_json=Path(args.summary_json) if args.summary_json else None, sim_rotation_hz=args.sim_rotation_hz,
+            log_part_bytes=int(args.log_part_mb * 2**20), rrd_part_s=60 * args.rrd_part_minutes,
+            viewer_url=args.viewer_url,
         )  # fmt: skip
     except TransportError as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -146,13 +164,14 @@ def _replay(args: argparse.Namespace) -> int:
     from hilloc.config import ConfigError
     from hilloc.live.service import replay
 
-    log = Path(args.log)
-    if not log.is_file():
-        print(f"hilloc: {log}: no such file", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else log.with_name(log.stem + "-replay.rrd")
+    logs = [Path(p) for p in args.log]
+    for log in logs:
+        if not log.is_file():
+            print(f"hilloc: {log}: no such file", file=sys.stderr)
+            return 2
+    out = Path(args.out) if args.out else logs[0].with_name(logs[0].stem + "-replay.rrd")
     try:
-        replay(log, out, args.hardware, args.calibration, out=sys.stdout,
+        replay(logs if len(logs) > 1 else logs[0], out, args.hardware, args.calibration, out=sys.stdout,
                out_log=Path(args.out_log) if args.out_log else None,
                summary_json=Path(args.summary_json) if args.summary_json else None)  # fmt: skip
     except (ConfigError, ValueError) as e:
@@ -165,7 +184,14 @@ def _calibrate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.calibration.fit import CalibrationError
-    from hilloc.calibration.session import calibrate, check, write_report, write_toml
+    from hilloc.calibration.session import (
+        calibrate,
+        check,
+        coverage_warnings,
+        new_calibration_path,
+        write_report,
+        write_toml,
+    )
     from hilloc.config import ConfigError
     from hilloc.live.recording import RecordingError
 
@@ -187,10 +213,15 @@ def _calibrate(args: argparse.Namespace) -> int:
             counts = f"{f.associated} samples, {f.clutter} clutter, {f.trimmed} trimmed"
             print(f"{f.lidar_id}: pose {pose}, {bounds}, clock offset {f.clock_offset_s:+.3f} s; {counts}")
         print(f"v_max {v_max:.4f} m/s (OptiTrack jitter {1000 * jitter:.2f} mm)")
-        write_toml(Path(args.out), data, fits, v_max, jitter, args.trim_fraction)
-        report = Path(args.out).with_suffix(".report.rrd")
-        write_report(report, data, fits)
-        print(f"wrote {args.out} and the report {report} (open with `rerun {report}`)")
+        for warning in coverage_warnings(data, fits):
+            print(f"warning: {warning}", file=sys.stderr)
+        out = Path(args.out) if args.out else new_calibration_path(Path(args.logs[0]))
+        write_toml(out, data, fits, v_max, jitter, args.trim_fraction)
+        report = out.with_suffix(".report.rrd")
+        figure = write_report(report, data, fits)
+        print(f"wrote {out}, the report {report} (open with `rerun {report}`) and its plots {figure}")
+        if not args.out:
+            print(f"to use it: hilloc live --calibration {out} (or copy it over calibration/lab.toml)")
         return 0
     except (CalibrationError, ConfigError, RecordingError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -341,8 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Validate hardware and calibration files as `hilloc live` reads them; on an error print one "
         "line naming the file and field, and exit with code 2.",
     )
-    check.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
-    check.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    check.add_argument("--hardware", default=None, help="default: hardware/lab.toml (here, else the project's)")
+    check.add_argument("--calibration", default=None,
+                       help="default: calibration/lab.toml (here, else in the project's folder)")  # fmt: skip
     check.set_defaults(handler=_config_check)
 
     live = commands.add_parser(
@@ -352,17 +384,27 @@ def build_parser() -> argparse.ArgumentParser:
         "and save recordings/<session>.rrd and the raw log recordings/<session>.mcap.",
     )
     live.add_argument("--sim", action="store_true", help="use the emulated lab instead of the devices")
-    live.add_argument("--duration", type=float, default=None, help="seconds to run (default: until Ctrl-C)")
-    live.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
-    live.add_argument("--calibration", default="calibration/lab.toml", help="default: calibration/lab.toml")
-    live.add_argument("--recordings", default="recordings", help="where to write the session (default: recordings)")
-    live.add_argument("--session", default=None, help="session name (default: session-<date>-<time>)")
+    live.add_argument("--duration", type=_positive_float, default=None,
+                      help="seconds to run (default: until Ctrl-C or SIGTERM)")  # fmt: skip
+    live.add_argument("--hardware", default=None, help="default: hardware/lab.toml (here, else the project's)")
+    live.add_argument("--calibration", default=None,
+                      help="default: calibration/lab.toml (here, else in the project's folder)")  # fmt: skip
+    live.add_argument("--recordings", default=None,
+                      help="folder for the session's files (default: recordings, here or in the project's folder)")
+    live.add_argument("--session", default=None,
+                      help="session name, a plain name never reused (default: session-<date>-<time>)")
+    live.add_argument("--log-part-mb", type=_positive_float, default=512,
+                      help="split the raw log into parts of at most this size (default: 512 MB)")
+    live.add_argument("--rrd-part-minutes", type=_positive_float, default=5,
+                      help="start a new .rrd part this often; the SDK holds memory per part (default: 5)")
     live.add_argument(
         "--viewer",
         choices=("spawn", "connect", "none"),
         default=None,
         help="spawn a Rerun viewer, connect to a running one, or none (default: spawn if there is a screen)",
     )
+    live.add_argument("--viewer-url", default=None,
+                      help="with --viewer connect: the viewer's address (default: rerun+http://127.0.0.1:9876/proxy)")
     live.add_argument("--sim-unplug", metavar="LIDAR:AT_S:DURATION_S", default=None,
                       help="with --sim: unplug one emulated lidar mid-run")  # fmt: skip
     live.add_argument("--sim-robots", type=_positive_int, default=None, metavar="N",
@@ -413,7 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Replay a raw log (recordings/<session>.mcap) through the estimator as fast as it goes; the "
         "same log and config give the same sets, bit for bit.",
     )
-    rep.add_argument("log", help="the raw log (.mcap)")
+    rep.add_argument("log", nargs="+",
+                     help="the raw log (.mcap), or the parts of a split one in order (<session>.mcap "
+                     "<session>-002.mcap ...)")  # fmt: skip
     rep.add_argument("--out", default=None, help="the .rrd to write (default: <log>-replay.rrd)")
     rep.add_argument("--hardware", default=None, help="override the hardware config recorded in the log")
     rep.add_argument("--calibration", default=None, help="override the calibration recorded in the log")
@@ -431,7 +475,9 @@ def build_parser() -> argparse.ArgumentParser:
         "that `hilloc live` reads. Nothing is written if a check fails.",
     )
     cal.add_argument("logs", nargs="*", help="raw logs (.mcap) with OptiTrack frames and lidar scans or detections")
-    cal.add_argument("--out", default="calibration/lab.toml", help="default: calibration/lab.toml")
+    cal.add_argument("--out", default=None,
+                     help="the TOML to write, overwritten if it exists (default: a new calibration/<first log's "
+                     "name>.toml, never over an existing file)")  # fmt: skip
     cal.add_argument(
         "--trim-fraction",
         type=float,
@@ -519,6 +565,16 @@ def build_parser() -> argparse.ArgumentParser:
     locate.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     locate.set_defaults(handler=_locate)
     return parser
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
 
 
 def _positive_int(text: str) -> int:

@@ -29,7 +29,11 @@ ENTITIES = {
     "/plots/area/marker_set",
     "/plots/boundary_distance",
     "/plots/latency/step",
-    "/plots/health/lidar1_connected",
+    "/plots/area/robot_set",
+    "/plots/rates/lidars/lidar1_scans_per_s",
+    "/plots/rates/optitrack/optitrack_frames_per_s",
+    "/world/robot/follow",
+    "/events",
 }
 
 

@@ -20,6 +20,8 @@ import contextlib
 import json
 import math
 import queue
+import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -33,7 +35,9 @@ import numpy as np
 
 from hilloc.config import Calibration, Hardware, load_calibration, load_hardware
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
+from hilloc.devices.natnet.reader import NatNetReader
 from hilloc.devices.rplidar.emulator import RPLidarEmulator
+from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.evaluation.containment import containment
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame, join_sectors
@@ -47,6 +51,7 @@ from hilloc.live.recording import (
     RecordingWriter,
     read_recording,
 )
+from hilloc.live.status import StatusLine, name_lidars
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation.scene import Scene, robot_paths
 from hilloc.simulation.world import Pose2D
@@ -56,6 +61,13 @@ from hilloc.transport.readers import open_readers
 #: detection-level bounds (which the calibration file carries for the estimator).
 SIM_BEARING_NOISE_RAD = math.radians(1.0)
 SIM_RANGE_NOISE_M = 0.02
+#: The emulators' truth logs are for tests; a long --sim run keeps only the newest samples.
+SIM_TRUTH_LOG_LENGTH = 4096
+LATENCIES_KEPT = 100_000
+#: A step whose ground truth has not come this long after it is left unchecked (no OptiTrack).
+CHECK_WAIT_S = 5.0
+#: Raw logs are split into parts of at most this size (a new part starts with the config).
+LOG_PART_BYTES = 512 * 2**20
 
 
 @dataclass
@@ -76,13 +88,19 @@ class Summary:
     reinitializations: int = 0
     late_updates: int = 0
     too_late: int = 0
+    unchecked: int = 0
     sink_drops: dict[str, int] = field(default_factory=dict)
-    latencies_s: list[float] = field(default_factory=list)
-    set_ages_s: list[float] = field(default_factory=list)  # live: newest sample folded in -> handed to the sinks
-    step_times_s: list[float] = field(default_factory=list)  # the pipeline's time for the calls that made a step
+    #: the newest LATENCIES_KEPT of each (a long run would otherwise grow without bound)
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCIES_KEPT))
+    set_ages_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCIES_KEPT))  # newest sample -> sinks
+    step_times_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCIES_KEPT))  # pipeline time per step
     reader_errors: dict[str, str | None] = field(default_factory=dict)
     rrd_path: Path | None = None
+    rrd_parts: list[Path] = field(default_factory=list)
     log_path: Path | None = None
+    log_parts: list[Path] = field(default_factory=list)
+    viewer_warning: str | None = None
+    interrupted: str | None = None  # "SIGTERM", "Ctrl-C" when the run was stopped early
 
     def lines(self) -> list[str]:
         out = [
@@ -104,8 +122,16 @@ class Summary:
             out.append(f"set age newest sample folded in -> sets handed to the sinks: median {age['median']:.1f} ms, "
                        f"p99 {age['p99']:.1f} ms; step median {step['median']:.2f} ms, "
                        f"p99 {step['p99']:.2f} ms")  # fmt: skip
-        out.append(f"recording {self.rrd_path}" + (f"; raw log {self.log_path}" if self.log_path else ""))
-        return out + [f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error]
+        parts = self.log_parts or ([self.log_path] if self.log_path else [])
+        raw = f"raw log {parts[0] if parts else None}" + (
+            f" (+ {len(parts) - 1} more parts, to {parts[-1].name})" if len(parts) > 1 else "")
+        rrd = f"recording {self.rrd_path}" if self.rrd_path else "no .rrd recording"
+        if len(self.rrd_parts) > 1:
+            rrd += f" (+ {len(self.rrd_parts) - 1} more parts, to {self.rrd_parts[-1].name})"
+        out.append(f"{rrd}; {raw}")
+        return ([f"stopped by {self.interrupted}"] if self.interrupted else []) + out + [
+            f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error] + (
+            [f"viewer: {self.viewer_warning}"] if self.viewer_warning else [])
 
     def as_json(self) -> dict:
         """The replay summary contract (issue 10): exactly these keys."""
@@ -197,7 +223,9 @@ def step_message(result: StepResult) -> dict:
 
 
 class Session:
-    """Pipeline + truth + sinks, fed frame by frame (live or replay)."""
+    """Pipeline + truth + sinks, fed frame by frame (live or replay). ``keep_steps``: keep
+    every step's message in ``steps`` (replay compares them; a live run does not keep them).
+    ``offline``: the sinks apply back-pressure instead of dropping (replay)."""
 
     def __init__(
         self,
@@ -205,27 +233,36 @@ class Session:
         calibration: Calibration,
         rrd_path: Path,
         session: str,
-        recorder: RecordingWriter | None,
+        recorder: RecordingWriter | SplitRecorder | None,
         viewer: str | None,
         detector: DetectorConfig | None,
+        keep_steps: bool = True,
+        rrd_part_s: float | None = None,
         offline: bool = False,
+        viewer_url: str | None = None,
     ) -> None:
-        from hilloc.live.rerun_sink import RerunSink  # rerun is heavy: imported where used
+        from hilloc.live.rerun_sink import RRD_PART_S, RerunSink  # rerun is heavy: imported where used
 
         self.hardware = hardware
         self.max_speed_mps = calibration.max_speed_mps
         self.pipeline = LabPipeline(hardware, calibration, detector)
         self.truth = GroundTruth(hardware.natnet.robot_body)
-        self.summary = Summary(rrd_path=rrd_path, log_path=recorder.path if recorder else None)
-        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer)
+        self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer, url=viewer_url,
+                               part_s=rrd_part_s or RRD_PART_S)  # fmt: skip
+        self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
+                               log_path=recorder.path if recorder else None,
+                               viewer_warning=self.rerun.warning)  # fmt: skip
         self.viewer_worker = _Worker("rerun-sink", self._log, 512, back_pressure=offline)
         self.recorder = recorder
         self.recorder_worker = _Worker("recorder", self._record, 8192, back_pressure=offline) if recorder else None
+        self.keep_steps = keep_steps
         self.steps: list[dict] = []
         self.live = not offline  # set ages are measured live only (replay runs on another clock)
         self._sectors: dict[str, list[LidarScan]] = {}  # a revolution's sectors so far, for the viewer
+        self.status: StatusLine | None = None  # where empty-set events are said as they happen
         self.console = None  # a text stream to report empty-set events on, as they happen
         self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
+        self._lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
 
     def _record(self, kind: str, payload) -> None:
         getattr(self.recorder, kind)(*payload)
@@ -241,8 +278,16 @@ class Session:
                 self.summary.latencies_s.append(latency)
         elif kind == "check":
             self.rerun.check(*payload)
-        elif kind == "health":
-            self.rerun.health(*payload)
+        elif kind == "rates":
+            self.rerun.rates(*payload)
+        elif kind == "event":
+            self.rerun.event(*payload)
+
+    def event(self, text: str, level: str = "INFO") -> None:
+        """A device or estimator event: on the console (above the status line) and in the viewer."""
+        if self.status:
+            self.status.message(text)
+        self.viewer_worker.put(("event", (text, level, time.monotonic())))
 
     def mocap(self, frame: MocapFrame) -> None:
         if self.recorder_worker:
@@ -309,13 +354,13 @@ class Session:
         return result
 
     def _step(self, result: StepResult, arrived: float | None) -> None:
-        if not result.status.ok and self.console:
-            self.console.write(
-                f"step {result.step}: {result.status.emptied} emptied by {result.status.cause}; "
-                "marker set re-initialised to the test field\n"
-            )
+        if not result.status.ok and self.status:
+            cause = name_lidars(f"{result.status.emptied} emptied by {result.status.cause}", self._lidar_ids)
+            self.status.message(f"{result.lidar_id}: step {result.step}: {cause}; "
+                                "marker set re-initialised to the test field")  # fmt: skip
         message = step_message(result)
-        self.steps.append(message)
+        if self.keep_steps:
+            self.steps.append(message)
         if self.recorder_worker:
             self.recorder_worker.put(("step", (message, result.time_s)))
         self.summary.steps += 1
@@ -326,21 +371,29 @@ class Session:
             offset = self.pipeline.calibration.lidar(result.lidar_id).clock_offset_s
             self.summary.set_ages_s.append(time.monotonic() - (result.newest_sample_s + offset))
         self._pending.append(result)
+        while self._pending and result.time_s - self._pending[0].time_s > CHECK_WAIT_S:
+            self._pending.popleft()  # no ground truth came for it
+            self.summary.unchecked += 1
         self._resolve_checks()
 
     def close(self) -> Summary:
+        """Finish the raw log and the recording; the summary is complete before the viewer's
+        flush, which a viewer gone away can only delay (bounded), never prevent."""
         s = self.summary
         self._resolve_checks(final=True)
         s.truth_lines = self.truth.counts.lines(self.hardware.natnet.robot_body)
         s.reinitializations = self.pipeline.reinitializations
         s.late_updates = self.pipeline.late_updates
         s.too_late = self.pipeline.too_late
-        for worker in (self.viewer_worker, self.recorder_worker):
-            if worker:
-                worker.close()
-        self.rerun.close()
+        if self.recorder_worker:
+            self.recorder_worker.close()
         if self.recorder:
             self.recorder.close()
+            s.log_parts = list(getattr(self.recorder, "parts", [self.recorder.path]))
+        self.viewer_worker.close()
+        self.rerun.close()
+        s.viewer_warning = self.rerun.warning
+        s.rrd_parts = list(self.rerun.parts) if self.rerun.enabled else []
         s.sink_drops = {"rerun": self.viewer_worker.dropped}
         if self.recorder_worker:
             s.sink_drops["recorder"] = self.recorder_worker.dropped
@@ -354,6 +407,135 @@ def session_type(hardware: Hardware) -> type[Session]:
     from hilloc.live.multi_robot import MultiRobotSession
 
     return MultiRobotSession
+
+
+class SplitRecorder:
+    """A raw log split into parts of at most ``part_bytes``: ``<session>.mcap``, then
+    ``<session>-002.mcap``, ... Each part starts with the config record, so each one is a
+    raw log of its own and ``hilloc replay`` takes them in order."""
+
+    def __init__(self, path: Path, part_bytes: int = LOG_PART_BYTES) -> None:
+        self.path = path
+        self.part_bytes = part_bytes
+        self.parts = [path]
+        self._config: tuple | None = None
+        self._writer = RecordingWriter(path)
+
+    def config(self, *args) -> None:
+        self._config = args
+        self._writer.config(*args)
+
+    def _next(self) -> RecordingWriter:
+        if self._writer.bytes_written >= self.part_bytes:
+            self._writer.close()
+            part = self.path.with_name(f"{self.path.stem}-{len(self.parts) + 1:03d}{self.path.suffix}")
+            self.parts.append(part)
+            self._writer = RecordingWriter(part)
+            if self._config:
+                self._writer.config(*self._config)
+        return self._writer
+
+    def scan(self, scan: LidarScan) -> None:
+        self._next().scan(scan)
+
+    def mocap(self, frame: MocapFrame) -> None:
+        self._next().mocap(frame)
+
+    def detections(self, *args) -> None:
+        self._next().detections(*args)
+
+    def step(self, message: dict, time_s: float) -> None:
+        self._next().step(message, time_s)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+class SessionNameError(ValueError):
+    """A --session name that would write outside the recordings folder or over a session."""
+
+
+def session_paths(recordings: Path, session: str) -> tuple[Path, Path]:
+    """The session's .mcap and .rrd; refuses names with a path in them and sessions that exist."""
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.\-]*", session):
+        raise SessionNameError(f"--session {session!r}: expected a plain name (letters, digits, '_', '-', '.'), "
+                               f"written as {recordings}/<name>.mcap and .rrd")  # fmt: skip
+    mcap, rrd = recordings / f"{session}.mcap", recordings / f"{session}.rrd"
+    taken = [p.name for p in (mcap, rrd) if p.exists()]
+    if taken:
+        raise SessionNameError(f"--session {session!r}: {recordings} already holds {', '.join(taken)}; "
+                               "choose another name (or move the old session away)")  # fmt: skip
+    return mcap, rrd
+
+
+class _Stop:
+    """SIGTERM (a service manager, `kill`) ends the run as Ctrl-C does: files finished,
+    summary printed. Only installable from the main thread; elsewhere a no-op."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._previous = None
+
+    def __enter__(self) -> _Stop:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._handle)
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        self.reason = signal.Signals(signum).name
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+class _DeviceMonitor:
+    """Turns the readers' health into events (connected, lost, cannot open: said once per
+    change, within a poll of it happening), per-second rates and the status text."""
+
+    def __init__(self, lidars: list[RPLidarReader], natnet: NatNetReader, session: Session) -> None:
+        self.lidars, self.natnet, self.session = lidars, natnet, session
+        self._said: dict[str, tuple] = {}
+        self._history: deque[tuple[float, dict[str, int]]] = deque()
+        self.rate_window_s = 2.0  # rates over the last 2 s: whole scans at 5.5 Hz, not 0/1 per poll
+        self.rates: dict[str, float] = {}
+
+    def poll(self, now: float) -> None:
+        healths = {r.lidar_id: r.health() for r in self.lidars}
+        healths["optitrack"] = self.natnet.health()
+        counts = {name: h.scans if name != "optitrack" else h.frames for name, h in healths.items()}
+        self._history.append((now, counts))
+        while now - self._history[0][0] > self.rate_window_s:
+            self._history.popleft()
+        then, old = self._history[0]
+        if now > then:
+            self.rates = {name: (n - old.get(name, 0)) / (now - then) for name, n in counts.items()}
+            unit = {"optitrack": "frames_per_s"}
+            named = {f"{name}_{unit.get(name, 'scans_per_s')}": rate for name, rate in self.rates.items()}
+            self.session.viewer_worker.put(("rates", (now, named)))
+        for name, h in healths.items():
+            state = (h.connected, None if h.connected else h.last_error)
+            if self._said.get(name) == state:
+                continue
+            previous = self._said.get(name)
+            self._said[name] = state
+            if h.connected:
+                self.session.event(f"{name}: connected" + (f" (serial {h.device_serial})"
+                                                           if getattr(h, "device_serial", None) else ""))  # fmt: skip
+            elif h.last_error and (previous is None or previous[1] != h.last_error):
+                self.session.event(f"{name}: {h.last_error}; retrying in the background", "WARN")
+
+    def text(self, summary: Summary) -> str:
+        """e.g. ``lidar1 5.5/s lidar2 DOWN lidar3 5.5/s optitrack 120/s | steps 812, inside 812/790 ...``"""
+        parts = []
+        for name in [r.lidar_id for r in self.lidars] + ["optitrack"]:
+            connected, error = self._said.get(name, (False, None))
+            rate = self.rates.get(name)
+            state = f"{rate:.1f}/s" if connected and rate is not None else "DOWN" if error else "..."
+            parts.append(f"{name} {state}")
+        inside = f"{summary.marker_contained}/{summary.checked}" if summary.checked else "-"
+        empty = self.session.pipeline.reinitializations
+        return f"{' '.join(parts)} | steps {summary.steps}, truth inside {inside}, empty sets {empty}"
 
 
 def run_live(
@@ -372,13 +554,18 @@ def run_live(
     transport: str = "usb",
     summary_json: Path | None = None,
     sim_rotation_hz: float = 5.5,
+    log_part_bytes: int = LOG_PART_BYTES,
+    rrd_part_s: float | None = None,
+    viewer_url: str | None = None,
 ) -> Summary:
-    """Run the service until ``duration_s`` (or Ctrl-C). With ``sim``, emulators stand in for
-    the devices, in a process of their own (``EmulatorProcess``). ``unplug`` = (lidar id, at
-    s, for s): an emulated lidar goes away mid-run. ``transport`` ``zenoh``: subscribe to the
-    devices' nodes (with ``sim``, started here). ``summary_json``: ``Summary.live_json``;
-    ``sim_rotation_hz``: the emulated lidars' rotation rate (an A1 turns at 5.5-10 Hz)."""
+    """Run the service until ``duration_s`` (or Ctrl-C / SIGTERM). With ``sim``, emulators
+    stand in for the devices, in a process of their own (``EmulatorProcess``). ``unplug`` =
+    (lidar id, at s, for s): an emulated lidar goes away mid-run. ``transport`` ``zenoh``:
+    subscribe to the devices' nodes (with ``sim``, started here). ``summary_json``:
+    ``Summary.live_json``; ``sim_rotation_hz``: the emulated lidars' rotation rate (an A1
+    turns at 5.5-10 Hz). ``out``: where the status line, events and the summary go."""
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
+    mcap_path, rrd_path = session_paths(recordings, session)
     emulators: EmulatorProcess | None = None
     detector = detector or DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if sim:
@@ -386,61 +573,64 @@ def run_live(
         hardware = emulators.hardware(hardware)
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
                                   range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
-    recorder = RecordingWriter(recordings / f"{session}.mcap")
+    recorder = SplitRecorder(mcap_path, log_part_bytes)
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
-    live = session_type(hardware)(hardware, calibration, recordings / f"{session}.rrd", session, recorder, viewer,
-                                  detector)  # fmt: skip
-    live.console = out
+    live = session_type(hardware)(hardware, calibration, rrd_path, session, recorder, viewer, detector,
+                                  keep_steps=False, rrd_part_s=rrd_part_s, viewer_url=viewer_url)  # fmt: skip
+    status = StatusLine(out, f"live {session}", total=duration_s, unit=" s")
+    live.status = status
+    if live.rerun.warning:
+        status.message(f"warning: {live.rerun.warning}")
     # USB devices (lidars streaming sectors as they arrive) or their Zenoh nodes
     readers = open_readers(hardware, transport, sim_nodes=sim, sectors=True)
     lidars, natnet = readers.lidars, readers.natnet
+    monitor = _DeviceMonitor(lidars, natnet, live)
     start = time.monotonic()
     unplugged = False
     last_health = start
-    try:
-        while duration_s is None or time.monotonic() - start < duration_s:
-            busy = False
-            while True:
-                try:
-                    live.mocap(natnet.frames.get_nowait())
+    with _Stop() as stop:
+        try:
+            while (duration_s is None or time.monotonic() - start < duration_s) and stop.reason is None:
+                busy = False
+                while True:
+                    try:
+                        live.mocap(natnet.frames.get_nowait())
+                        busy = True
+                    except queue.Empty:
+                        break
+                for reader in lidars:
+                    try:
+                        scan = reader.frames.get_nowait()
+                    except queue.Empty:
+                        continue
                     busy = True
-                except queue.Empty:
-                    break
-            for reader in lidars:
-                try:
-                    scan = reader.frames.get_nowait()
-                except queue.Empty:
-                    continue
-                busy = True
-                if isinstance(scan, LidarScan):
-                    live.scan(scan, arrived=scan.t_end_s)
-                else:  # (lidar id, time, detections) from a `hilloc node lidar --detect`
-                    live.detections(*scan)
-            now = time.monotonic()
-            if unplug and not unplugged and now - start >= unplug[1]:
-                if not readers.unplug(unplug[0], unplug[2]):  # over Zenoh: its node is killed instead
-                    emulators.unplug(unplug[0], unplug[2])
-                unplugged = True
-            if now - last_health >= 0.5:
-                last_health = now
-                counters = {f"{r.lidar_id}_connected": float(r.health().connected) for r in lidars}
-                counters.update({f"{r.lidar_id}_scans": float(r.health().scans) for r in lidars})
-                counters["optitrack_frames"] = float(natnet.health().frames)
-                counters["rerun_drops"] = float(live.viewer_worker.dropped)
-                if live.recorder_worker:
-                    counters["recorder_drops"] = float(live.recorder_worker.dropped)
-                live.viewer_worker.put(("health", (now, counters)))
-            if not busy:
-                time.sleep(0.002)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        readers.stop()
-        if emulators:
-            emulators.close()
-        summary = live.close()
-        summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
-        summary.reader_errors["natnet"] = natnet.health().last_error
+                    if isinstance(scan, LidarScan):
+                        live.scan(scan, arrived=scan.t_end_s)
+                    else:  # (lidar id, time, detections) from a `hilloc node lidar --detect`
+                        live.detections(*scan)
+                now = time.monotonic()
+                if unplug and not unplugged and now - start >= unplug[1]:
+                    if not readers.unplug(unplug[0], unplug[2]):  # over Zenoh: its node is killed instead
+                        emulators.unplug(unplug[0], unplug[2])
+                    unplugged = True
+                if now - last_health >= 0.5:
+                    last_health = now
+                    monitor.poll(now)
+                    status.update(now - start, monitor.text(live.summary))
+                if not busy:
+                    time.sleep(0.002)
+        except KeyboardInterrupt:
+            stop.reason = "Ctrl-C"
+        finally:
+            readers.stop()
+            if emulators:
+                emulators.close()
+            status.update(time.monotonic() - start, monitor.text(live.summary))
+            status.close()
+            summary = live.close()
+            summary.interrupted = stop.reason
+            summary.reader_errors = {r.lidar_id: r.health().last_error for r in lidars}
+            summary.reader_errors["natnet"] = natnet.health().last_error
     if summary_json is not None:
         Path(summary_json).parent.mkdir(parents=True, exist_ok=True)
         Path(summary_json).write_text(json.dumps(summary.live_json(), indent=2) + "\n")
@@ -494,7 +684,8 @@ class EmulatorProcess:
         self._dir.cleanup()
 
 
-def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5) -> tuple[Hardware, list]:
+def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: float = 5.5,
+                    truth_log_length: int | None = SIM_TRUTH_LOG_LENGTH) -> tuple[Hardware, list]:  # fmt: skip
     """Emulators for every configured device, at the calibrated poses; the hardware with
     their addresses in place of the lab's."""
     scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
@@ -507,13 +698,14 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
         c = calibration.lidar(h.lidar_id)
         serial = bytes([k + 1]) * 16
         emulator = RPLidarEmulator(scene, Pose2D(c.x_m, c.y_m, c.heading_rad), serial, SIM_BEARING_NOISE_RAD,
-                                   SIM_RANGE_NOISE_M, rotation_hz=rotation_hz, seed=k)  # fmt: skip
+                                   SIM_RANGE_NOISE_M, rotation_hz=rotation_hz, seed=k,
+                                   truth_log_length=truth_log_length)  # fmt: skip
         url = emulator.start()
         emulators.append(emulator)
         lidars.append(replace(h, port=url, serial=serial.hex().upper()))
     bodies = tuple(EmulatedBody(r.name, k + 1, robot=k) for k, r in enumerate(hardware.robots))
     mocap = NatNetEmulator(scene, bodies or (EmulatedBody(hardware.natnet.robot_body, 1),),
-                           up_axis=hardware.natnet.up_axis)  # fmt: skip
+                           up_axis=hardware.natnet.up_axis, truth_log_length=truth_log_length)  # fmt: skip
     address, port = mocap.start()
     emulators.append(mocap)
     natnet = replace(
@@ -522,15 +714,31 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
     return replace(hardware, lidars=tuple(lidars), natnet=natnet), emulators
 
 
-def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
-           out=None, out_log: Path | None = None,
-           summary_json: Path | None = None) -> tuple[Summary, list[dict], list[dict], ReadReport]:  # fmt: skip
-    """Run the estimator offline over a raw log as fast as it goes, in file order; returns the
-    summary, the steps computed now, the steps the log recorded (if any) and the read report.
-    ``out_log``: a raw log of the input's channels and the recomputed ``/estimate/step``;
-    ``summary_json``: ``Summary.as_json``. Offline, no sink drops anything."""
+def _chain_parts(parts: list[Path], report: ReadReport):
+    """The messages of a split raw log's parts in order; each later part's own config record
+    (a copy of the first's) is skipped."""
+    yield from read_recording(parts[0], report)
+    for part in parts[1:]:
+        messages = read_recording(part, report)
+        first = next(messages, None)
+        if first is None or first.topic != CONFIG_TOPIC:
+            raise ValueError(f"{part}: no config record at its start; not a part of a hilloc raw log")
+        yield from messages
+
+
+def replay(
+    log: Path | list[Path], rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
+    out=None, out_log: Path | None = None, summary_json: Path | None = None,
+) -> tuple[Summary, list[dict], list[dict], ReadReport]:
+    """Run the estimator offline over a raw log (or the parts of a split one, in order) as
+    fast as it goes, in file order; returns the summary, the steps computed now, the steps the
+    log recorded (if any) and the read report. ``out_log``: a raw log of the input's channels
+    and the recomputed ``/estimate/step``; ``summary_json``: ``Summary.as_json``. Offline, no
+    sink drops anything."""
+    parts = [log] if isinstance(log, Path) else list(log)
+    log = parts[0]
     report = ReadReport()
-    messages = read_recording(log, report)
+    messages = _chain_parts(parts, report)
     first = next(messages, None)
     if first is None or first.topic != CONFIG_TOPIC:
         raise RecordingError(f"{log}: byte 8: the first message is not on {CONFIG_TOPIC}; not a hilloc raw log")
@@ -552,6 +760,7 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
                                      offline=True)  # fmt: skip
     recorded: list[dict] = []
     count = 0
+    progress = StatusLine(out, f"replay {log.name}" + (f" (+{len(parts) - 1} parts)" if len(parts) > 1 else ""))
     try:
         for message in messages:
             count += 1
@@ -566,15 +775,16 @@ def replay(log: Path, rrd_path: Path, hardware_path: Path | None = None, calibra
                     recorded.append(message.payload)
             except ValueError as e:  # e.g. a lidar the config does not name
                 raise RecordingError(f"{log}: byte {message.offset}: {message.topic}: field 'lidar_id': {e}") from None
-            if out and count % 500 == 0:
-                out.write(f"\rreplayed {count} messages, {session.summary.steps} steps")
+            if count % 500 == 0:
+                progress.update(count, f"messages, {session.summary.steps} steps")
     finally:
+        progress.update(count, f"messages, {session.summary.steps} steps")
+        progress.close()
         summary = session.close()
     if summary_json is not None:
         Path(summary_json).parent.mkdir(parents=True, exist_ok=True)
         Path(summary_json).write_text(json.dumps(summary.as_json(), indent=2) + "\n")
     if out:
-        out.write(f"\rreplayed {count} messages, {summary.steps} steps\n")
         for line in summary.lines():
             out.write(line + "\n")
         if report.error:

@@ -36,6 +36,7 @@ import struct
 import threading
 import time
 import tty
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -141,6 +142,7 @@ class RPLidarEmulator:
         seed: int = 0,
         clock=time.monotonic,
         pty: bool = False,
+        truth_log_length: int | None = None,
     ) -> None:
         self.scene = scene
         self.pose = pose
@@ -160,11 +162,12 @@ class RPLidarEmulator:
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         #: Every sample sent: (time, true direction in the lidar frame CCW rad, true range m,
-        #: reported angle q6, reported distance q2).
-        self.truth_log: list[tuple[float, float, float, int, int]] = []
+        #: reported angle q6, reported distance q2); the newest ``truth_log_length`` (None: all,
+        #: for tests; a long-running service passes a bound, ~2000 samples/s add up).
+        self.truth_log: deque[tuple[float, float, float, int, int]] = deque(maxlen=truth_log_length)
         #: Every express capsule sent, in order (with ``None`` where a scan was restarted).
-        self.capsule_log: list[bytes | None] = []
-        self.garbage_log: list[int] = []  # the length of every garbage run sent
+        self.capsule_log: deque[bytes | None] = deque(maxlen=truth_log_length)
+        self.garbage_log: deque[int] = deque(maxlen=truth_log_length)  # the length of every garbage run sent
         self.connections = 0
         #: Every request received: (time, request), to see what a client asked.
         self.requests: list[tuple[float, p.Request]] = []
