@@ -81,7 +81,7 @@ def _live(args: argparse.Namespace) -> int:
         if args.sim_unplug:
             lidar, at, duration = _unplug_spec(args.sim_unplug, [h.lidar_id for h in hardware.lidars])
             unplug = (lidar, at, duration)
-        hardware_text = Path(args.hardware).read_text()
+        hardware_text = hardware.path.read_text()
         if args.sim_robots is not None:
             if not args.sim:
                 raise ConfigError("--sim-robots: only with --sim (list real robots as [[robots]] in the hardware file)")
@@ -101,7 +101,7 @@ def _live(args: argparse.Namespace) -> int:
     viewer = args.viewer or _default_viewer()
     try:
         summary = run_live(
-            hardware, calibration, hardware_text, Path(args.calibration).read_text(),
+            hardware, calibration, hardware_text, calibration.path.read_text(),
             recordings, args.duration, session=args.session,
             viewer=None if viewer == "none" else viewer, sim=args.sim, unplug=unplug, out=sys.stdout,
             transport=args.transport,
