@@ -25,7 +25,8 @@ import numpy as np
 
 from hilloc.config import load_calibration, load_hardware
 from hilloc.estimators.ellipsoidal_lab import EkfLabLocalizer, EllipsoidalLabLocalizer, ball_around, lidar_pose_of
-from hilloc.live.pipeline import LabPipeline, containment
+from hilloc.evaluation.containment import containment
+from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.simulation import lab
 from hilloc.simulation.scans import simulate_scan

@@ -11,13 +11,14 @@ import time
 from pathlib import Path
 
 import pytest
-from hilloc.devices.frames import MocapFrame, RigidBodyPose
 
 from hilloc.cli import main
 from hilloc.config import load_calibration, load_hardware
+from hilloc.evaluation.truth import GroundTruth
+from hilloc.frames import MocapFrame, RigidBodyPose
 from hilloc.live.recording import CONFIG_TOPIC, ReadReport, read_recording
 from hilloc.live.rerun_sink import viewer_reachable
-from hilloc.live.service import Truth, replay, run_live
+from hilloc.live.service import replay, run_live
 from hilloc.live.status import StatusLine, name_lidars
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -203,11 +204,11 @@ def entities(rrd: Path) -> set[str]:
 
 
 def test_memory_kept_by_a_long_run_is_bounded():
-    truth = Truth("robot", keep_s=10.0)
-    for k in range(120 * 600):  # ten minutes of OptiTrack at 120 Hz
+    truth = GroundTruth("robot", horizon_s=10.0)
+    for k in range(120 * 600):  # ten minutes of OptiTrack at 120 Hz (moving: no frozen repeats)
         t = k / 120
-        truth.add(MocapFrame(k, t, t, t, (RigidBodyPose("robot", 1, 0.0, 0.0, 0.0, 0.25, True, 1e-4),)))
-    assert len(truth.times) <= 2 * 10 * 120 + 1 and truth.at(599.5) == (0.0, 0.0)
+        truth.add(MocapFrame(k, t, t, t, (RigidBodyPose("robot", 1, 1e-6 * k, 0.0, 0.0, 0.25, True, 1e-4),)))
+    assert len(truth.times) <= 10 * 120 + 2 and truth.neighbours(599.5) is not None
 
 
 def test_lidars_are_named_by_their_id_in_messages():
