@@ -126,7 +126,7 @@ def test_detections_carry_their_bound_on_disk_and_into_the_slack():
     from hilloc.live.recording import detections_message, detections_topic
     from hilloc.perception.bar_detector import BarDetection
 
-    found = [BarDetection("lidar1", 0.3, 2.0, 5.0, 4, 0.001), BarDetection("lidar1", 0.4, 2.2, 5.0, 4)]
+    found = [BarDetection("lidar1", 0.3, 2.0, 5.0, 4, time_bound_s=0.001), BarDetection("lidar1", 0.4, 2.2, 5.0, 4)]
     message = detections_message("lidar1", 5.0, found)
     assert "time_bound_s" in message["detections"][0] and "time_bound_s" not in message["detections"][1]
     _, _, back = decode_message(detections_topic("lidar1"), encode_message(message), "wire")
