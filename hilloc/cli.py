@@ -236,8 +236,8 @@ def _probe(args: argparse.Namespace) -> int:
     from hilloc.probe import NATNET, run_probe
 
     try:
-        hardware = load_hardware(args.hardware)
-        calibration = load_calibration("calibration/lab.toml", hardware) if args.sim else None
+        hardware = load_hardware(args.hardware or default_path("hardware/lab.toml"))
+        calibration = load_calibration(default_path("calibration/lab.toml"), hardware) if args.sim else None
         known = [h.lidar_id for h in hardware.lidars] + [NATNET]
         unknown = [name for name in args.only or () if name not in known]
         if unknown:
@@ -496,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
         "candidates, and for NatNet the server, each rigid body's frames, rate and last pose, and the datagrams "
         "rejected. Exit 0 when every device delivered, 1 when one did not (named), 2 for a bad config.",
     )
-    probe.add_argument("--hardware", default="hardware/lab.toml", help="default: hardware/lab.toml")
+    probe.add_argument("--hardware", default=None, help="default: hardware/lab.toml (here, else the project's)")
     probe.add_argument("--seconds", type=float, default=5.0, help="how long to listen (default: 5)")
     probe.add_argument("--only", nargs="+", metavar="NAME", default=None,
                        help="only these devices: lidar ids, and natnet for the OptiTrack feed")  # fmt: skip

@@ -123,12 +123,13 @@ class Summary:
                        f"p99 {age['p99']:.1f} ms; step median {step['median']:.2f} ms, "
                        f"p99 {step['p99']:.2f} ms")  # fmt: skip
         parts = self.log_parts or ([self.log_path] if self.log_path else [])
-        raw = f"raw log {parts[0] if parts else None}" + (
-            f" (+ {len(parts) - 1} more parts, to {parts[-1].name})" if len(parts) > 1 else "")
         rrd = f"recording {self.rrd_path}" if self.rrd_path else "no .rrd recording"
         if len(self.rrd_parts) > 1:
             rrd += f" (+ {len(self.rrd_parts) - 1} more parts, to {self.rrd_parts[-1].name})"
-        out.append(f"{rrd}; {raw}")
+        if parts:  # (replay without --out-log writes no raw log: nothing to say)
+            rrd += f"; raw log {parts[0]}" + (
+                f" (+ {len(parts) - 1} more parts, to {parts[-1].name})" if len(parts) > 1 else "")
+        out.append(rrd)
         return ([f"stopped by {self.interrupted}"] if self.interrupted else []) + out + [
             f"{reader}: last error: {error}" for reader, error in self.reader_errors.items() if error] + (
             [f"viewer: {self.viewer_warning}"] if self.viewer_warning else [])
