@@ -322,16 +322,6 @@ def _locate(args: argparse.Namespace) -> int:
                       log=args.log, lidar_id=args.lidar, scan_index=args.scan, body=args.body)  # fmt: skip
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
-    return value
-
-
 def _count(text: str) -> int:
     try:
         value = int(text)

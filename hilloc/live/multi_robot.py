@@ -22,7 +22,7 @@ from hilloc.estimators.multi_robot import Body, MultiRobotState, MultiRobotStatu
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame, join_sectors
 from hilloc.geometry import Arc, ConvexPolygon
-from hilloc.live.pipeline import _moved_at_most, _plus
+from hilloc.live.pipeline import _elapsed_at_most, _moved_at_most, _plus, fold_late
 from hilloc.live.rerun_sink import _circle, _loop
 from hilloc.live.service import Session, Summary
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
@@ -143,17 +143,18 @@ class MultiRobotPipeline:
         t = max(d.time_s for d in detections)
         self.steps += 1
         measurement = {self.lidar_index[lidar_id]: [
-            replace(d.as_detection(), motion_slack_m=_moved_at_most(self.v_max, _plus(t - d.time_s, time_bound_s)))
+            replace(d.as_detection(),
+                    motion_slack_m=_moved_at_most(self.v_max, _plus(_elapsed_at_most(t, d.time_s), time_bound_s)))
             for d in detections
         ]}  # fmt: skip
         late_by = 0.0
         if self.time_s is None or t >= self.time_s:
             if self.time_s is not None:
-                self.tracker.predict(t - self.time_s)
+                self.tracker.predict(_elapsed_at_most(t, self.time_s))
             self.time_s = t
             status = self.tracker.update(measurement)
         else:
-            late_by = self.time_s - t
+            late_by = _elapsed_at_most(self.time_s, t)
             if late_by > self.max_lag_s:
                 self.too_late += 1
                 return MultiStepResult(self.steps, lidar_id, self.time_s, detections, MultiRobotStatus(True), late_by,
@@ -168,18 +169,9 @@ class MultiRobotPipeline:
                                self.tracker.state)  # fmt: skip
 
     def _late_update(self, measurement, late_by: float) -> MultiRobotStatus:
-        """LabPipeline._late_update, per robot: grow back, update, grow again, intersect."""
-        now = self.tracker.state
-        self.tracker.predict(late_by)
-        status = self.tracker.update(measurement)
-        if not status.ok:
-            self.tracker.restore(now)
-            return status
-        self.tracker.predict(late_by)
-        self.late_updates += 1
-        status = self.tracker.intersect_markers(now.markers, "a late detection and the current set")
-        if not status.ok:
-            self.tracker.restore(now)
+        """``fold_late`` of the single-robot pipeline, for every robot's sets at once."""
+        status, folded = fold_late(self.tracker, measurement, late_by)
+        self.late_updates += folded
         return status
 
 

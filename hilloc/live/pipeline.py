@@ -100,6 +100,25 @@ def _elapsed_at_most(later_s: float, earlier_s: float) -> float:
     return max(0.0, math.nextafter(gap + slack, math.inf))
 
 
+def fold_late(estimator, measurement, late_by: float):
+    """Fold detections ``late_by`` seconds older than ``estimator``'s sets into them (any
+    estimator with ``state``, ``predict``, ``update``, ``restore`` and ``intersect_markers``
+    under the omnidirectional bound, symmetric in time): grow the sets back to where the
+    markers were then, update, grow again, intersect with the current sets. Returns the
+    status and whether the update itself went through; on an empty set nothing changes."""
+    now = estimator.state
+    estimator.predict(late_by)  # back in time
+    status = estimator.update(measurement)
+    if not status.ok:
+        estimator.restore(now)
+        return status, False
+    estimator.predict(late_by)
+    status = estimator.intersect_markers(now.markers, "a late detection and the current set")
+    if not status.ok:
+        estimator.restore(now)
+    return status, True
+
+
 def _plus(gap_s: float, bound_s: float) -> float:
     """gap + bound, rounded up (the gap itself when there is no bound)."""
     return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
@@ -338,17 +357,8 @@ class LabPipeline:
 
     def _late_update(self, measurement, late_by: float) -> StepStatus:
         """Fold in detections ``late_by`` seconds older than the sets (see the module doc)."""
-        now = self.localizer.state
-        self.localizer.predict(late_by)  # back in time: the omnidirectional bound is symmetric
-        status = self.localizer.update(measurement)
-        if not status.ok:
-            self.localizer.restore(now)
-            return status
-        self.localizer.predict(late_by)
-        self.late_updates += 1
-        status = self.localizer.intersect_markers(now.markers, "a late detection and the current set")
-        if not status.ok:
-            self.localizer.restore(now)
+        status, folded = fold_late(self.localizer, measurement, late_by)
+        self.late_updates += folded
         return status
 
     def _corrected(self, scan: LidarScan) -> LidarScan:
