@@ -19,16 +19,24 @@ Soundness in floating point, with no tolerance that moves a boundary inward
   that face outward (the exact sum is in that box), then the exact hull;
 - constructors of curved sets and boxes widen by ``GUARD`` plus a term proportional to
   the coordinates' magnitude, which dominates the rounding of their vertices at any scale.
+
+The functions here are the reference. The hot operations (intersection, Minkowski sum,
+bearing range, hulls, curved constructors) run as compiled twins in
+``hilloc.geometry._kernels`` that return the same vertices bit for bit; a kernel that meets a
+coordinate outside its exact range gives up and the reference runs instead.
+``use_kernels(False)`` runs the reference only (the tests compare the two).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from fractions import Fraction
 
 import numpy as np
 
+from hilloc.geometry import _kernels as _k
 from hilloc.geometry.arc import FULL_CIRCLE, TWO_PI, Arc
 from hilloc.geometry.predicates import CROSS_FILTER as _CROSS_FILTER
 from hilloc.geometry.predicates import ORIENT_FILTER as _ORIENT_FILTER
@@ -48,6 +56,20 @@ _EPS = 2.0**-53
 Point = tuple[float, float]
 
 
+_use_kernels = True
+
+
+@contextmanager
+def use_kernels(enabled: bool) -> Iterator[None]:
+    """Within the block, run the compiled kernels (True, the default) or the reference only."""
+    global _use_kernels
+    before, _use_kernels = _use_kernels, enabled
+    try:
+        yield
+    finally:
+        _use_kernels = before
+
+
 def guard(scale: float) -> float:
     """The outward widening that constructors apply to a set whose coordinates reach ``scale``."""
     return GUARD + GUARD_REL * scale
@@ -56,7 +78,7 @@ def guard(scale: float) -> float:
 class ConvexPolygon:
     """A convex polygon (or point, segment, empty set) in the plane."""
 
-    __slots__ = ("_pts", "_area", "_array", "_bounds", "_edges")
+    __slots__ = ("_tuple", "_xy", "_area", "_array", "_bounds", "_edges")
 
     def __init__(self, vertices: Iterable[Sequence[float]] | np.ndarray) -> None:
         """The convex hull of ``vertices`` (in any order; a convex CCW list comes back as given,
@@ -67,7 +89,8 @@ class ConvexPolygon:
         for x, y in pts:
             if not (math.isfinite(x) and math.isfinite(y)):
                 raise ValueError(f"ConvexPolygon needs finite coordinates, got ({x}, {y})")
-        self._pts: tuple[Point, ...] = _convex_hull(pts)
+        self._tuple: tuple[Point, ...] | None = _convex_hull(pts)
+        self._xy: np.ndarray | None = None
         self._area: float | None = None
         self._array: np.ndarray | None = None
         self._bounds: tuple[float, float, float, float] | None = None
@@ -77,12 +100,37 @@ class ConvexPolygon:
     def _wrap(cls, pts: Sequence[Point]) -> ConvexPolygon:
         """Internal: vertices already strictly convex and CCW (the output of ``_convex_hull``)."""
         out = cls.__new__(cls)
-        out._pts = tuple(pts)
+        out._tuple = tuple(pts)
+        out._xy = None
         out._area = None
         out._array = None
         out._bounds = None
         out._edges = None
         return out
+
+    @classmethod
+    def _wrap_xy(cls, xy: np.ndarray) -> ConvexPolygon:
+        """Internal: a kernel's (N, 2) vertex array, strictly convex and CCW (never written)."""
+        out = cls.__new__(cls)
+        out._tuple = None
+        out._xy = xy
+        out._area = None
+        out._array = None
+        out._bounds = None
+        out._edges = None
+        return out
+
+    @property
+    def _pts(self) -> tuple[Point, ...]:
+        if self._tuple is None:
+            self._tuple = tuple(map(tuple, self._xy.tolist()))
+        return self._tuple
+
+    def _coords(self) -> np.ndarray:
+        """The vertices as the kernels take them: a C-contiguous (N, 2) float64 array."""
+        if self._xy is None:
+            self._xy = np.array(self._tuple, dtype=float).reshape(-1, 2)
+        return self._xy
 
     # ----- constructors -----------------------------------------------------------------
     @classmethod
@@ -116,6 +164,10 @@ class ConvexPolygon:
         g = guard(abs(cx) + abs(cy) + radius)
         r = (radius + g) / math.cos(math.pi / n_vertices) * (1 + 4 * _EPS)
         step = TWO_PI / n_vertices
+        if _use_kernels:
+            status, xy = _k.disk_points(cx, cy, r, n_vertices, step)
+            if status == _k.DONE:
+                return cls._wrap_xy(xy)
         return cls._wrap(_convex_or_hull([(cx + r * math.cos(k * step), cy + r * math.sin(k * step))
                                           for k in range(n_vertices)]))  # fmt: skip
 
@@ -157,6 +209,10 @@ class ConvexPolygon:
         r_tan = r_out / math.cos(0.5 * step) * (1 + 4 * _EPS)
         t0 = arc.start
         t1 = t0 + arc.width
+        if _use_kernels:
+            status, xy = _k.sector_points(cx, cy, r_out, r_in, t0, arc.width, pieces, step, r_tan, arc.width <= math.pi)
+            if status == _k.DONE:
+                return cls._wrap_xy(xy)
         pts: list[Point] = [(cx + r_out * math.cos(t0), cy + r_out * math.sin(t0))]
         for k in range(pieces):
             t = t0 + (k + 0.5) * step
@@ -182,7 +238,7 @@ class ConvexPolygon:
     def vertices(self) -> np.ndarray:
         """The vertices, counter-clockwise, as a read-only (N, 2) array."""
         if self._array is None:
-            a = np.array(self._pts, dtype=float).reshape(-1, 2)
+            a = self._coords().view()
             a.setflags(write=False)
             self._array = a
         return self._array
@@ -193,16 +249,21 @@ class ConvexPolygon:
         return self._pts
 
     def __len__(self) -> int:
-        return len(self._pts)
+        return len(self._tuple) if self._tuple is not None else self._xy.shape[0]
 
     @property
     def is_empty(self) -> bool:
-        return not self._pts
+        return len(self) == 0
 
     @property
     def area(self) -> float:
         if self._area is None:
-            self._area = _signed_area(self._pts) if len(self._pts) >= 3 else 0.0
+            if len(self) < 3:
+                self._area = 0.0
+            elif self._xy is not None and _use_kernels:
+                self._area = _k.signed_area(self._xy)
+            else:
+                self._area = _signed_area(self._pts)
         return self._area
 
     @property
@@ -217,8 +278,11 @@ class ConvexPolygon:
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax)."""
         if self._bounds is None:
-            if not self._pts:
+            if self.is_empty:
                 raise ValueError("an empty polygon has no bounds")
+            if self._xy is not None and _use_kernels:
+                self._bounds = _k.bounds(self._xy)
+                return self._bounds
             xs = [p[0] for p in self._pts]
             ys = [p[1] for p in self._pts]
             self._bounds = (min(xs), min(ys), max(xs), max(ys))
@@ -226,7 +290,7 @@ class ConvexPolygon:
 
     def _scale(self) -> float:
         """1 + max |x| + max |y| over the vertices: what rounding errors scale with."""
-        if not self._pts:
+        if self.is_empty:
             return 1.0
         xmin, ymin, xmax, ymax = self.bounds
         return 1.0 + max(-xmin, xmax) + max(-ymin, ymax)
@@ -285,6 +349,10 @@ class ConvexPolygon:
     def intersection(self, other: ConvexPolygon) -> ConvexPolygon:
         """P & Q, an outer polygon: the larger clipped by each edge line of the smaller
         (Sutherland-Hodgman), each clip outer as the module doc says."""
+        if _use_kernels and len(self) >= 3 and len(other) >= 3:
+            status, xy = _k.intersection(self._coords(), other._coords())
+            if status == _k.DONE:
+                return ConvexPolygon._wrap_xy(xy)
         p, q = self._pts, other._pts
         if not p or not q:
             return ConvexPolygon.empty()
@@ -318,6 +386,10 @@ class ConvexPolygon:
     def minkowski(self, other: ConvexPolygon) -> ConvexPolygon:
         """P (+) Q = {p + q}: the edges of both merged by direction (exact order), each vertex
         sum taken at the outward corners of its rounding box, then made strictly convex."""
+        if _use_kernels and (len(self) >= 2 or len(other) >= 2) and len(self) and len(other):
+            status, xy = _k.minkowski(self._coords(), other._coords())
+            if status == _k.DONE:
+                return ConvexPolygon._wrap_xy(xy)
         p, q = self._pts, other._pts
         if not p or not q:
             return ConvexPolygon.empty()
@@ -433,6 +505,10 @@ def hull_of(polygons: Iterable[ConvexPolygon]) -> ConvexPolygon:
         return ConvexPolygon.empty()
     if len(parts) == 1:
         return parts[0]
+    if _use_kernels:
+        status, hull = _k.convex_hull(np.concatenate([p._coords() for p in parts]))
+        if status == _k.DONE:
+            return ConvexPolygon._wrap_xy(hull)
     return ConvexPolygon._wrap(_convex_hull([pt for p in parts for pt in p.points]))
 
 
@@ -445,9 +521,13 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     which is zero when the centroids coincide), the directions all fit in a wedge narrower
     than pi exactly when the difference set misses the origin; otherwise the whole circle.
     """
-    o_pts, t_pts = origin_set.points, target_set.points
-    if not o_pts or not t_pts:
+    if origin_set.is_empty or target_set.is_empty:
         raise ValueError("bearing_range of an empty set")
+    if _use_kernels:
+        status, full, start, end = _k.bearing_range(origin_set._coords(), target_set._coords())
+        if status == _k.DONE:
+            return FULL_CIRCLE if full else Arc.from_bounds(start, end)
+    o_pts, t_pts = origin_set.points, target_set.points
     tol = _CLIP_REL_TOL * (origin_set._scale() + target_set._scale())
     pairs = None
     if len(o_pts) * len(t_pts) > 64:
@@ -602,7 +682,7 @@ def _clip(
     """
     ax, ay = a
     ex, ey = b[0] - ax, b[1] - ay
-    length = math.hypot(ex, ey)
+    length = math.sqrt(ex * ex + ey * ey)
     if length == 0.0:
         return pts
     nx, ny = -ey / length, ex / length  # inward unit normal of a CCW edge
@@ -667,7 +747,9 @@ def _outward_crossing(u: Point, w: Point, t: float, a: Point, b: Point) -> Point
     None if that cannot be certified (the caller keeps the outer end point instead)."""
     (ux, uy), (wx, wy) = u, w
     ex, ey = wx - ux, wy - uy
-    length = math.hypot(ex, ey)
+    length = math.sqrt(ex * ex + ey * ey)
+    if length == 0.0:
+        return None
     cx, cy = ux + t * ex, uy + t * ey
     nx, ny = ey / length, -ex / length  # outward (right-hand) unit normal of u->w
     # 16 ulps of the operands' scale: enough for the float filter to certify the side at once.

@@ -295,16 +295,16 @@ class MultiRobotSession(Session):
         sink._time(result.time_s, result.step)
         c = self.pipeline.calibration.lidar(result.lidar_id)
         world = [c.heading_rad + d.bearing_rad for d in result.detections]
-        points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w), 0.0]
+        points = [[c.x_m + d.range_m * math.cos(w), c.y_m + d.range_m * math.sin(w)]
                   for d, w in zip(result.detections, world, strict=True)]  # fmt: skip
-        detections = rr.Points3D(points, radii=0.02, colors=[[255, 60, 200]])
+        detections = rr.Points2D(points, radii=0.02, colors=[[255, 60, 200]])
         sink.rec.log(f"world/lidars/{result.lidar_id}/detections", detections)
         for r, robot in enumerate(self.robots):
             colour = COLOURS[r % len(COLOURS)] if result.status.ok else [230, 40, 40]
             sink.rec.log(f"world/robots/{robot.name}/marker_set",
-                         rr.LineStrips3D([_loop(result.state.markers[r])], colors=[colour]))  # fmt: skip
+                         rr.LineStrips2D([_loop(result.state.markers[r])], colors=[colour]))  # fmt: skip
             sink.rec.log(f"world/robots/{robot.name}/body_set",
-                         rr.LineStrips3D([_loop(result.state.body(r))], colors=[[40, 140, 220]]))  # fmt: skip
+                         rr.LineStrips2D([_loop(result.state.body(r))], colors=[[40, 140, 220]]))  # fmt: skip
             sink.rec.log(f"plots/area/{robot.name}", rr.Scalars([result.state.markers[r].area]))
         if not result.status.ok:
             sink.rec.log("events/empty_set", rr.TextLog(f"{result.status.emptied}: {result.status.cause}",
@@ -320,7 +320,7 @@ class MultiRobotSession(Session):
         for robot, v in zip(self.robots, verdicts, strict=True):
             x, y = v.truth_xy
             sink.rec.log(f"world/robots/{robot.name}/truth",
-                         rr.LineStrips3D([_circle(x, y, robot.radius_m)], colors=[[250, 250, 250]]))  # fmt: skip
+                         rr.LineStrips2D([_circle(x, y, robot.radius_m)], colors=[[250, 250, 250]]))  # fmt: skip
             sink.rec.log(f"plots/containment/{robot.name}/marker", rr.Scalars([float(v.marker == INSIDE)]))
             sink.rec.log(f"plots/containment/{robot.name}/body", rr.Scalars([float(v.body == INSIDE)]))
 
