@@ -6,8 +6,9 @@ Lab case (Li et al. 2023 Sec. 6.5): 3 angle+range lidars, 1 marker, sensor sets 
 lidar scan per step: median and p99 of predict+update. Valet case (Sec. 6): 21 angle+range
 cameras (70 deg field of view, 20 m range), 4 latent markers on a 4 m x 1.8 m body. The
 baseline in the same process is the same lab step with sensor sets held fixed, so the ratios
-are comparable across machines. Tightness: the conservatism ratio area(computed P_1) /
-area(exact feasible set) of single lab updates, the exact set found on a 1 mm grid with the
+are comparable across machines. The pure-Python reference geometry (``use_kernels(False)``)
+runs the lab and valet steps again in the same process, and the ratio compiled / reference
+is printed. Tightness: the conservatism ratio area(computed P_1) / area(exact feasible set) of single lab updates, the exact set found on a 1 mm grid with the
 sensor position sets sampled 7 x 7 (which under-estimates the exact area, so the printed
 ratio is an upper bound of the true one).
 """
@@ -21,6 +22,7 @@ import time
 import numpy as np
 
 from hilloc.estimators import LocalizerConfig
+from hilloc.geometry.polygon import use_kernels
 from hilloc.simulation import lab
 from hilloc.simulation.vehicle import VehicleScenario, car_geometry, parking_lot_cameras
 from hilloc.simulation.world import Pose2D, detect, omni_walk
@@ -117,9 +119,17 @@ def main() -> None:
     base = lab_times(args.steps, LocalizerConfig(update_sensors=False))
     b = float(np.median(base))
     describe("baseline: lab, sensor sets held fixed", base, b)
-    describe("lab: 3 lidars, 1 marker, sensors updated", lab_times(args.steps), b)
+    lab_steps = lab_times(args.steps)
+    describe("lab: 3 lidars, 1 marker, sensors updated", lab_steps, b)
     valet, seen = valet_times(max(40, args.steps // 6))
     describe(f"valet: 21 cameras ({seen:.1f} see the car), 4 markers", valet, b)
+    with use_kernels(False):
+        lab_ref = lab_times(args.steps)
+        valet_ref, _ = valet_times(max(40, args.steps // 6))
+    describe("lab, pure-Python reference geometry", lab_ref, b)
+    describe("valet, pure-Python reference geometry", valet_ref, b)
+    print(f"compiled / reference: lab x{np.median(lab_steps) / np.median(lab_ref):.2f},"
+          f" valet x{np.median(valet) / np.median(valet_ref):.2f}")  # fmt: skip
     r = tightness(args.tightness_samples)
     print(
         f"tightness (lab, one update): conservatism ratio median {np.median(r):.3f}, max {r.max():.3f}"

@@ -28,7 +28,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 GEOMETRY_TESTS = ("tests/test_mutants.py", "tests/test_interval.py", "tests/test_arc.py", "tests/test_polygon.py",
-                  "tests/test_soundness.py")  # fmt: skip
+                  "tests/test_kernels.py", "tests/test_soundness.py")  # fmt: skip
+KERNELS = "hilloc/geometry/_kernels.py"
 PIPELINE_TESTS = ("tests/test_mutants.py", "tests/test_pipeline.py", "tests/test_soundness.py")
 
 
@@ -61,6 +62,24 @@ MUTANTS = (
                "motion_slack_m=_moved_at_most(v_max, t - d.time_s)", "motion_slack_m=0.0", PIPELINE_TESTS),
     HandMutant("clip_tol_0", "hilloc/geometry/polygon.py",
                "tol = _CLIP_REL_TOL * max(self._scale(), other._scale())", "tol = 0.0", GEOMETRY_TESTS),
+    HandMutant("kernel_clip_tol_0", KERNELS, "CLIP_REL_TOL = 1e-12", "CLIP_REL_TOL = 0.0", GEOMETRY_TESTS),
+    HandMutant("kernel_crossing_uncertified", KERNELS,
+               "            return (1, px, py) if o < 0 else (0, 0.0, 0.0)", "            return (1, cx, cy)",
+               GEOMETRY_TESTS),
+    HandMutant("kernel_sum_corners_unrounded", KERNELS,
+               "                x = np.nextafter(sx, np.inf) if err_x > 0 else sx", "                x = sx",
+               GEOMETRY_TESTS),
+    HandMutant("kernel_expansion_tail_dropped", KERNELS, "        m = _grow(e, m, sign * lo)\n", "",
+               GEOMETRY_TESTS),
+    HandMutant("kernel_exact_range_unchecked", KERNELS, "    return a == 0.0 or (_TINY <= a <= _HUGE)",
+               "    return True", GEOMETRY_TESTS),
+    HandMutant("kernel_repair_winding_unchecked", KERNELS, "    if _winds_once(out, m):", "    if True:",
+               GEOMETRY_TESTS),
+    HandMutant("kernel_bearing_margin_0", KERNELS, "    margin = 8 * tol / dmin + 16 * _EPS * 2 * math.pi",
+               "    margin = 0.0", GEOMETRY_TESTS),
+    HandMutant("kernel_sector_inner_tangent_unwidened", KERNELS,
+               "        r_in_tan = r_in / math.cos(0.5 * step) * (1 + 4 * _EPS)",
+               "        r_in_tan = r_in", GEOMETRY_TESTS),
     HandMutant("bearing_margin_0", "hilloc/geometry/polygon.py",
                "margin = 8 * tol / dmin + 16 * _EPS * 2 * math.pi", "margin = 0.0", GEOMETRY_TESTS, justified=True),
     HandMutant("bearing_margin_relative_term_0", "hilloc/geometry/polygon.py",
@@ -75,7 +94,7 @@ MUTANTS = (
                "ORIENT_FILTER = (3.0 + 16.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "ORIENT_FILTER = 0.0",
                GEOMETRY_TESTS),
     HandMutant("cross_filter_0", "hilloc/geometry/predicates.py",
-               "_CROSS_BOUND = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "_CROSS_BOUND = 0.0",
+               "CROSS_FILTER = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "CROSS_FILTER = 0.0",
                GEOMETRY_TESTS),
 )  # fmt: skip
 

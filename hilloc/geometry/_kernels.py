@@ -28,7 +28,9 @@ GIVE_UP = 1
 #: An orientation the kernels could not decide exactly (their caller gives up).
 _UNDECIDED = 2
 _EPS = 2.0**-53
-_CLIP_REL_TOL = 1e-12
+#: Relative tolerance of the clip (times the coordinates' scale): vertices within it of a
+#: clipping line are kept, which only adds area (``polygon`` reads it from here).
+CLIP_REL_TOL = 1e-12
 _SPLITTER = 134217729.0  # 2^27 + 1
 _TINY = 2.0**-450
 _HUGE = 2.0**450
@@ -444,7 +446,7 @@ def intersection(p, q):
     """``ConvexPolygon.intersection`` of two polygons of >= 3 vertices: (status, vertices)."""
     pxmin, pymin, pxmax, pymax = bounds(p)
     qxmin, qymin, qxmax, qymax = bounds(q)
-    tol = _CLIP_REL_TOL * max(1.0 + max(-pxmin, pxmax) + max(-pymin, pymax),
+    tol = CLIP_REL_TOL * max(1.0 + max(-pxmin, pxmax) + max(-pymin, pymax),
                               1.0 + max(-qxmin, qxmax) + max(-qymin, qymax))  # fmt: skip
     empty = p[:0].copy()
     if pxmin > qxmax + tol or qxmin > pxmax + tol or pymin > qymax + tol or qymin > pymax + tol:
@@ -602,7 +604,7 @@ def minkowski(p, q):
 @njit(cache=True)
 def bearing_range(o, t):
     """``polygon.bearing_range``: (status, full, start, end) for ``Arc.from_bounds``."""
-    tol = _CLIP_REL_TOL * (_scale(o) + _scale(t))
+    tol = CLIP_REL_TOL * (_scale(o) + _scale(t))
     n_o, n_t = o.shape[0], t.shape[0]
     rx = ry = 0.0
     lo = hi = 0.0

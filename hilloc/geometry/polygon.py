@@ -37,6 +37,7 @@ from fractions import Fraction
 import numpy as np
 
 from hilloc.geometry import _kernels as _k
+from hilloc.geometry._kernels import CLIP_REL_TOL as _CLIP_REL_TOL
 from hilloc.geometry.arc import FULL_CIRCLE, TWO_PI, Arc
 from hilloc.geometry.predicates import CROSS_FILTER as _CROSS_FILTER
 from hilloc.geometry.predicates import ORIENT_FILTER as _ORIENT_FILTER
@@ -48,9 +49,6 @@ GUARD = 1e-9
 #: Relative part of the constructors' widening, times the coordinates' magnitude: 64 ulps of
 #: 1, against the ~4 ulps of rounding in ``centre + radius * cos(angle)``.
 GUARD_REL = 64 * 2.0**-53
-#: Relative tolerance of the clip (times the coordinates' scale): vertices within it of a
-#: clipping line are kept, which only adds area.
-_CLIP_REL_TOL = 1e-12
 _EPS = 2.0**-53
 
 Point = tuple[float, float]
