@@ -8,7 +8,8 @@ cameras (70 deg field of view, 20 m range), 4 latent markers on a 4 m x 1.8 m bo
 baseline in the same process is the same lab step with sensor sets held fixed, so the ratios
 are comparable across machines. The pure-Python reference geometry (``use_kernels(False)``)
 runs the lab and valet steps again in the same process, and the ratio compiled / reference
-is printed. Tightness: the conservatism ratio area(computed P_1) / area(exact feasible set) of single lab updates, the exact set found on a 1 mm grid with the
+is printed. Tightness: the conservatism ratio area(computed P_1) / area(exact feasible set)
+of single lab updates, the exact set found on a 1 mm grid with the
 sensor position sets sampled 7 x 7 (which under-estimates the exact area, so the printed
 ratio is an upper bound of the true one).
 """
