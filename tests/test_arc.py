@@ -1,12 +1,16 @@
 """Arcs of the circle: correct across the +-pi seam, every result an outer approximation."""
 
 import math
+from fractions import Fraction
 
+import mpmath
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hilloc.geometry import FULL_CIRCLE, Arc, Interval, hull_of_arcs, wrap
+
+from exact_oracle import examples
 
 angles = st.floats(-10.0, 10.0, allow_nan=False)
 widths = st.floats(0.0, 2 * math.pi - 1e-6)
@@ -81,3 +85,33 @@ def test_full_circle():
     assert Arc.from_bounds(0, 7).is_full
     assert all(x in FULL_CIRCLE for x in (-4, 0, 3.14, 100))
     assert wrap(math.pi) == -math.pi
+
+
+def _exact_angle_in_arc(angle: Fraction, arc: Arc) -> bool:
+    """Whether the exact angle lies in the arc modulo 2 pi (80 digits; the arc's floats are exact)."""
+    if arc.is_full:
+        return True
+    mp = mpmath.mp.clone()
+    mp.dps = 80
+    offset = mp.fmod(mp.mpf(angle.numerator) / angle.denominator - mp.mpf(arc.start), 2 * mp.pi)
+    if offset < 0:
+        offset += 2 * mp.pi
+    return offset <= mp.mpf(arc.width)
+
+
+@settings(max_examples=examples(300))
+@given(
+    st.builds(lambda s, w: Arc.from_bounds(s, s + w), angles, st.floats(0, 6.0)),
+    st.one_of(st.floats(-1, 1), st.sampled_from([0.0, 1e-300, -1e-17, 1e-12, -math.pi])),
+    st.one_of(st.floats(0, 0.5), st.sampled_from([0.0, 1e-300, 1e-16])),
+    st.booleans(),
+)
+def test_shift_contains_the_exact_sums(arc, d_lo, d_w, as_float):
+    """Rotated and widened exactly: both end sums inside and the width no less, decided exactly."""
+    delta = d_lo if as_float else Interval(d_lo, d_lo + d_w)
+    d_hi = d_lo if as_float else d_lo + d_w
+    shifted = arc.shift(delta)
+    start, width = Fraction(arc.start), Fraction(arc.width)
+    assert _exact_angle_in_arc(start + Fraction(d_lo), shifted)
+    assert _exact_angle_in_arc(start + width + Fraction(d_hi), shifted)
+    assert shifted.is_full or Fraction(shifted.width) >= width + Fraction(d_hi) - Fraction(d_lo)

@@ -88,9 +88,13 @@ class Arc:
         """{a + d : a in self, d in delta}: the arc rotated and widened by an interval."""
         if self.is_full:
             return FULL_CIRCLE
-        d = delta if isinstance(delta, Interval) else Interval.point(float(delta))
-        total = self.as_interval() + d
-        return Arc.from_bounds(total.lo, total.hi)
+        # as_interval() + delta, with the same outward roundings, without the intermediate values
+        if isinstance(delta, Interval):
+            d_lo, d_hi = delta.lo, delta.hi
+        else:
+            d_lo = d_hi = float(delta)
+        hi = math.nextafter(self.start + self.width, math.inf)
+        return Arc.from_bounds(math.nextafter(self.start + d_lo, -math.inf), math.nextafter(hi + d_hi, math.inf))
 
     def widen(self, margin: float) -> Arc:
         """The arc grown by ``margin`` radians at each end."""
