@@ -2,7 +2,7 @@
 
 from hilloc.geometry.arc import FULL_CIRCLE, Arc, hull_of_arcs, wrap
 from hilloc.geometry.interval import Interval
-from hilloc.geometry.polygon import GUARD, ConvexPolygon, bearing_range, hull_of
+from hilloc.geometry.polygon import GUARD, ConvexPolygon, bearing_range, hull_of, use_kernels, warm_up
 
 __all__ = [
     "FULL_CIRCLE",
@@ -13,5 +13,7 @@ __all__ = [
     "bearing_range",
     "hull_of",
     "hull_of_arcs",
+    "use_kernels",
+    "warm_up",
     "wrap",
 ]

@@ -68,6 +68,16 @@ def use_kernels(enabled: bool) -> Iterator[None]:
         _use_kernels = before
 
 
+def warm_up() -> None:
+    """Load (or, the first time on a machine, compile) every kernel now, so that no step of a
+    live run pays for it; a no-op when they are loaded."""
+    a = ConvexPolygon.disk((0.0, 0.0), 1.0, 8)
+    b = ConvexPolygon.annular_sector((1.5, 0.0), 0.5, 1.0, Arc.from_bounds(2.5, 3.5))
+    hull_of([a & b, a + b, a & ConvexPolygon.box(0.5, -2.0, 2.0, 2.0)])
+    bearing_range(a, b)
+    _ = ((a + b).area, (a & b).bounds)
+
+
 def guard(scale: float) -> float:
     """The outward widening that constructors apply to a set whose coordinates reach ``scale``."""
     return GUARD + GUARD_REL * scale

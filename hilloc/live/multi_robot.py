@@ -21,7 +21,7 @@ from hilloc.estimators import SensorModel, SensorState
 from hilloc.estimators.multi_robot import Body, MultiRobotState, MultiRobotStatus, MultiRobotTracker
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame, join_sectors
-from hilloc.geometry import Arc, ConvexPolygon
+from hilloc.geometry import Arc, ConvexPolygon, warm_up
 from hilloc.live.pipeline import _elapsed_at_most, _moved_at_most, _plus, fold_late
 from hilloc.live.rerun_sink import _circle, _loop
 from hilloc.live.service import Session, Summary
@@ -75,6 +75,7 @@ class MultiRobotPipeline:
 
     def __init__(self, hardware: Hardware, calibration: Calibration, detector: DetectorConfig | None = None,
                  background_scans: int = 10, max_lag_s: float = 1.0) -> None:  # fmt: skip
+        warm_up()  # the compiled geometry, before the first scan
         self.hardware = hardware
         self._sectors: dict[str, list[LidarScan]] = {}  # a revolution's sectors so far
         self.calibration = calibration

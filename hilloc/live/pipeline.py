@@ -64,7 +64,7 @@ from hilloc.estimators import (
 )
 from hilloc.estimators.global_init import global_marker_set
 from hilloc.frames import LidarScan
-from hilloc.geometry import Arc, ConvexPolygon, Interval, bearing_range, hull_of_arcs
+from hilloc.geometry import Arc, ConvexPolygon, Interval, bearing_range, hull_of_arcs, warm_up
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
 from hilloc.perception.sweep import SAMPLE_SPACING_RAD, SweepDetector
 
@@ -152,6 +152,7 @@ class LabPipeline:
         """``restart_outliers``: after an empty set, restart from the marker positions that
         every lidar's last scan but at most this many allows (Kieffer et al.'s q-relaxed set
         inversion, ``global_marker_set``); None restarts from the whole field."""
+        warm_up()  # the compiled geometry, before the first scan
         self.hardware = hardware
         self.calibration = calibration
         self.lidar_index = {h.lidar_id: k for k, h in enumerate(hardware.lidars)}
