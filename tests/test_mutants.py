@@ -438,3 +438,18 @@ def test_the_estimators_types_check_what_they_assume(make, message):
     ``Detection``."""
     with pytest.raises(ValueError, match=message):
         make()
+
+
+def test_a_star_of_left_turns_is_not_taken_for_a_convex_polygon():
+    """Kills ``kernel_repair_winding_unchecked`` (and its reference twin): a pentagram turns
+    left at every vertex but winds twice; the cut repair must refuse it (the caller then takes
+    the exact hull), in the reference and in the kernel."""
+    from hilloc.geometry import _kernels
+    from hilloc.geometry.polygon import _repair_cut
+
+    angles = [math.pi / 2 + k * 4 * math.pi / 5 for k in range(5)]
+    star = [(math.cos(t), math.sin(t)) for t in angles]
+    assert all(orient(*star[k - 1], *star[k], *star[(k + 1) % 5]) > 0 for k in range(5))
+    assert _repair_cut(list(star), [3, 4]) is None
+    status, repaired = _kernels._repair_cut(np.array(star), 5, 3, 4)
+    assert status == 0 and repaired.shape[0] == 0

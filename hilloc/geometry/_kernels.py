@@ -648,7 +648,7 @@ def bearing_range(o, t):
 def sector_points(cx, cy, r_out, r_in, t0, width, pieces, step, r_tan, half_turn_or_less):
     """The points of ``ConvexPolygon.annular_sector`` (same order), then ``convex_or_hull``."""
     t1 = t0 + width
-    count = pieces + 3 if r_in <= 0 else (pieces + 4 if half_turn_or_less else 2 * pieces + pieces + 3)
+    count = pieces + 3 if r_in <= 0 else (pieces + 4 if half_turn_or_less else pieces + 2)
     pts = np.empty((count, 2))
     pts[0, 0], pts[0, 1] = cx + r_out * math.cos(t0), cy + r_out * math.sin(t0)
     n = 1
@@ -665,16 +665,6 @@ def sector_points(cx, cy, r_out, r_in, t0, width, pieces, step, r_tan, half_turn
         pts[n, 0], pts[n, 1] = cx + r_in * math.cos(t1), cy + r_in * math.sin(t1)
         pts[n + 1, 0], pts[n + 1, 1] = cx + r_in * math.cos(t0), cy + r_in * math.sin(t0)
         n += 2
-    else:
-        r_in_tan = r_in / math.cos(0.5 * step) * (1 + 4 * _EPS)
-        for k in range(pieces + 1):
-            t = t0 + k * step
-            pts[n, 0], pts[n, 1] = cx + r_in * math.cos(t), cy + r_in * math.sin(t)
-            n += 1
-        for k in range(pieces):
-            t = t0 + (k + 0.5) * step
-            pts[n, 0], pts[n, 1] = cx + r_in_tan * math.cos(t), cy + r_in_tan * math.sin(t)
-            n += 1
     return convex_or_hull(pts[:n])
 
 

@@ -194,8 +194,11 @@ class ConvexPolygon:
         an annular sector (Fig. 5 right). The outer arc is cut into pieces of at most
         ``max_step_rad``; each piece lies in the triangle of its two end points and the
         meeting point of their tangents, so those points circumscribe the arc. The inner arc
-        is replaced by its chord, which lies inside it, as the convex hull requires; past a
-        half-turn the inner arc bulges into the hull and is circumscribed too.
+        is replaced by its chord, which lies inside it, as the convex hull requires. Past a
+        half-turn the outer arc's chord passes beyond the centre and the whole annular sector
+        lies in the hull of the outer points (a point at radius r <= r_max in a direction of the
+        arc projects on the gap's bisector to at most r cos(pi - w/2), the chord's distance at
+        r = r_max), so no inner points are needed.
         """
         if not (r_max >= 0 and r_max >= r_min):
             raise ValueError(f"annular_sector needs 0 <= r_max and r_min <= r_max, got {r_min}, {r_max}")
@@ -231,14 +234,6 @@ class ConvexPolygon:
         elif arc.width <= math.pi:
             pts.append((cx + r_in * math.cos(t1), cy + r_in * math.sin(t1)))
             pts.append((cx + r_in * math.cos(t0), cy + r_in * math.sin(t0)))
-        else:
-            r_in_tan = r_in / math.cos(0.5 * step) * (1 + 4 * _EPS)
-            for k in range(pieces + 1):
-                t = t0 + k * step
-                pts.append((cx + r_in * math.cos(t), cy + r_in * math.sin(t)))
-            for k in range(pieces):
-                t = t0 + (k + 0.5) * step
-                pts.append((cx + r_in_tan * math.cos(t), cy + r_in_tan * math.sin(t)))
         return cls._wrap(_convex_or_hull(pts))
 
     # ----- properties ------------------------------------------------------------------------
