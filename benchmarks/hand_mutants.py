@@ -87,10 +87,10 @@ MUTANTS = (
                GEOMETRY_TESTS),
     HandMutant("arc_wrap_slack_0", "hilloc/geometry/arc.py", "_WRAP_SLACK = 1e-15", "_WRAP_SLACK = 0.0",
                GEOMETRY_TESTS),
-    HandMutant("orient_filter_0", "hilloc/geometry/predicates.py",
+    HandMutant("orient_filter_0", KERNELS,
                "ORIENT_FILTER = (3.0 + 16.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "ORIENT_FILTER = 0.0",
                GEOMETRY_TESTS),
-    HandMutant("cross_filter_0", "hilloc/geometry/predicates.py",
+    HandMutant("cross_filter_0", KERNELS,
                "CROSS_FILTER = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)", "CROSS_FILTER = 0.0",
                GEOMETRY_TESTS),
 )  # fmt: skip

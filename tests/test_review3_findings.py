@@ -148,10 +148,13 @@ def test_cached_kernels_keep_stale_predicate_constants(tmp_path):
         return done.stdout.split()
 
     assert run() == ["0", "0"]  # compiles and caches
-    predicates = tmp_path / "hilloc" / "geometry" / "predicates.py"
-    text = predicates.read_text()
+    # Fixed: the constants are defined in _kernels.py (predicates imports them), so changing
+    # one where it is defined also invalidates the compiled cache.
+    assert "UNDERFLOW_GUARD = 1e-280" not in (tmp_path / "hilloc" / "geometry" / "predicates.py").read_text()
+    kernels = tmp_path / "hilloc" / "geometry" / "_kernels.py"
+    text = kernels.read_text()
     assert "UNDERFLOW_GUARD = 1e-280" in text
-    predicates.write_text(text.replace("UNDERFLOW_GUARD = 1e-280", "UNDERFLOW_GUARD = -1e300"))
+    kernels.write_text(text.replace("UNDERFLOW_GUARD = 1e-280", "UNDERFLOW_GUARD = -1e300"))
     kernel, reference = run()
     assert reference == "1"  # the changed reference sees the change
     assert kernel == reference, "the cached kernel still runs the old UNDERFLOW_GUARD"

@@ -9,7 +9,9 @@ products in floating-point expansions (Dekker's product, Shewchuk's Grow-Expansi
 of integers. Expansions are exact only away from overflow and underflow, so a coordinate
 outside [2^-450, 2^450] (zero aside) makes a kernel give up (status ``GIVE_UP``) and the
 caller runs the reference instead. No fast-math: numba keeps IEEE semantics and does not
-contract products into fused multiply-adds.
+contract products into fused multiply-adds. numba does not check array bounds: every
+work array is sized for the worst case of its loop (noted where it is allocated), which the
+review-3 findings (``tests/test_review3_findings.py``) check with crafted inputs.
 
 Every kernel returns ``(status, ...)``: ``DONE`` with its result, or ``GIVE_UP``.
 """
@@ -17,17 +19,31 @@ Every kernel returns ``(status, ...)``: ``DONE`` with its result, or ``GIVE_UP``
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
-from numba import njit
 
-from hilloc.geometry.predicates import CROSS_FILTER, ORIENT_FILTER, UNDERFLOW_GUARD
+# Intel's SVML would vectorise the cos/sin loops with its own rounding; the kernels must call
+# the same libm as the reference (set before numba is first imported).
+os.environ.setdefault("NUMBA_DISABLE_INTEL_SVML", "1")
+from numba import njit  # noqa: E402
+
+_EPS = 2.0**-53
+# The predicates' constants live here, not in ``predicates`` (which imports them): numba's
+# cache is invalidated only when this file changes, so a constant defined elsewhere could be
+# changed for the reference and stay frozen in the compiled kernels.
+#: Shewchuk's ccwerrboundA, (3 + 16 eps) eps, rounded up to a float above it.
+ORIENT_FILTER = (3.0 + 16.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
+#: The same filter for (b - a) x (d - c) with four independent points (two more differences).
+CROSS_FILTER = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
+#: Added to every filter bound: below it products may have underflowed (relative bounds
+#: fail there), so such determinants are always evaluated exactly.
+UNDERFLOW_GUARD = 1e-280
 
 DONE = 0
 GIVE_UP = 1
 #: An orientation the kernels could not decide exactly (their caller gives up).
 _UNDECIDED = 2
-_EPS = 2.0**-53
 #: Relative tolerance of the clip (times the coordinates' scale): vertices within it of a
 #: clipping line are kept, which only adds area (``polygon`` reads it from here).
 CLIP_REL_TOL = 1e-12
@@ -55,6 +71,20 @@ def _two_product(a, b):
     b_hi = c - (c - b)
     b_lo = b - b_hi
     return x, a_lo * b_lo - (((x - a_hi * b_hi) - a_lo * b_hi) - a_hi * b_lo)
+
+
+@njit(cache=True)
+def edge_length(ex, ey):
+    """|(ex, ey)|: sqrt(ex^2 + ey^2), scaled where the squares could overflow or underflow
+    (``polygon._edge_length`` computes the same floats)."""
+    length = math.sqrt(ex * ex + ey * ey)
+    if 1e-150 < length < 1e150:
+        return length
+    s = max(abs(ex), abs(ey))
+    if s == 0.0:
+        return 0.0
+    u, w = ex / s, ey / s
+    return s * math.sqrt(u * u + w * w)
 
 
 @njit(cache=True)
@@ -174,14 +204,9 @@ def _scale(xy):
 def convex_hull(xy):
     """``polygon._convex_hull``: (status, vertices)."""
     n = xy.shape[0]
-    order = np.argsort(xy[:, 0], kind="mergesort")
-    for i in range(1, n):  # equal x: by y, stably
-        k = order[i]
-        j = i - 1
-        while j >= 0 and xy[order[j], 0] == xy[k, 0] and xy[order[j], 1] > xy[k, 1]:
-            order[j + 1] = order[j]
-            j -= 1
-        order[j + 1] = k
+    # By x, then y, equal points in input order: stable sorts by y, then by x.
+    by_y = np.argsort(xy[:, 1], kind="mergesort")
+    order = by_y[np.argsort(xy[by_y, 0], kind="mergesort")]
     pts = np.empty((n, 2))
     m = 0
     for i in range(n):  # the first of equal points (in input order) stands for them, as in a set
@@ -193,7 +218,7 @@ def convex_hull(xy):
         m += 1
     if m <= 2:
         return DONE, pts[:m].copy()
-    out = np.empty((2 * m, 2))
+    out = np.empty((2 * m, 2))  # the lower chain, then the upper: at most m points each
     h = 0
     for i in range(m):  # lower chain
         while h >= 2:
@@ -231,7 +256,7 @@ def convex_or_hull(cycle):
     n = cycle.shape[0]
     if n < 3:
         return convex_hull(cycle)
-    kept = np.empty((n, 2))
+    kept = np.empty((n, 2))  # a subset of the cycle
     m = 0
     ax, ay = cycle[n - 2, 0], cycle[n - 2, 1]
     bx, by = cycle[n - 1, 0], cycle[n - 1, 1]
@@ -300,7 +325,7 @@ def _winds_once(cycle, m):
 def _outward_crossing(ux, uy, wx, wy, t, ax, ay, bx, by):
     """``polygon._outward_crossing``: (found, x, y), found -1 when undecided."""
     ex, ey = wx - ux, wy - uy
-    length = math.sqrt(ex * ex + ey * ey)
+    length = edge_length(ex, ey)
     if length == 0.0:
         return 0, 0.0, 0.0
     cx, cy = ux + t * ex, uy + t * ey
@@ -328,7 +353,7 @@ def _repair_cut(cycle, n, first, second):
         k = second
         if first != (k + 1) % n:
             return 0, np.empty((0, 2))
-    run = np.empty((n, 2))
+    run = np.empty((n, 2))  # n - 2 of the cycle's points
     r = 0
     if k + 2 <= n:
         for i in range(k + 2, n):
@@ -384,7 +409,7 @@ def _repair_cut(cycle, n, first, second):
 def _clip(pts, ax, ay, bx, by, tol, box):
     """``polygon._clip``: (status, vertices)."""
     ex, ey = bx - ax, by - ay
-    length = math.sqrt(ex * ex + ey * ey)
+    length = edge_length(ex, ey)
     if length == 0.0:
         return DONE, pts
     nx, ny = -ey / length, ex / length
@@ -407,7 +432,7 @@ def _clip(pts, ax, ay, bx, by, tol, box):
         return DONE, pts
     if highest < -tol:
         return DONE, pts[:0].copy()
-    kept = np.empty((m + 2, 2))
+    kept = np.empty((2 * m, 2))  # each edge keeps at most its start and one crossing
     n = 0
     crossings = np.empty(m, dtype=np.int64)
     c = 0
@@ -507,7 +532,7 @@ def _sum_boundary(p, q):
     pe, ph, pq = _edge_list(p)
     qe, qh, qq = _edge_list(q)
     n_p, n_q = pe.shape[0], qe.shape[0]
-    rows = np.empty((n_p + n_q, 4))
+    rows = np.empty((n_p + n_q, 4))  # every step takes at least one edge
     q_ins = np.empty(n_p + n_q, dtype=np.int64)
     q_outs = np.empty(n_p + n_q, dtype=np.int64)
     if n_p:
@@ -574,7 +599,7 @@ def minkowski(p, q):
     status, rows, q_ins, q_outs = _sum_boundary(p, q)
     if status != DONE:
         return GIVE_UP, p[:0].copy()
-    corners = np.empty((4 * rows.shape[0], 2))
+    corners = np.empty((4 * rows.shape[0], 2))  # a normal cone meets at most 4 quadrants
     c = 0
     for r in range(rows.shape[0]):
         ux, uy, wx, wy = rows[r, 0], rows[r, 1], rows[r, 2], rows[r, 3]

@@ -2,9 +2,9 @@
 
 A ``ConvexPolygon`` holds its vertices counter-clockwise and strictly convex (0 vertices:
 empty; 1: a point; 2: a segment). The sets of the localizer have 4 to 32 vertices, where
-per-call overhead dominates: the operations run on plain Python floats (faster here than
-numpy or shapely/GEOS on the same sets, ``benchmarks/bench_geometry.py``); numpy is used
-for vectorised point tests over grids.
+per-call overhead dominates: the reference operations below run on plain Python floats
+(faster than numpy or shapely/GEOS on such sets, ``benchmarks/bench_geometry.py``), and their
+compiled twins (below) on small arrays; numpy is used for vectorised point tests over grids.
 
 Soundness in floating point, with no tolerance that moves a boundary inward
 (``docs/soundness.md`` has the proofs):
@@ -241,7 +241,8 @@ class ConvexPolygon:
     def vertices(self) -> np.ndarray:
         """The vertices, counter-clockwise, as a read-only (N, 2) array."""
         if self._array is None:
-            a = self._coords().view()
+            # A copy: kernel results may share their array with another polygon.
+            a = self._coords().copy()
             a.setflags(write=False)
             self._array = a
         return self._array
@@ -685,7 +686,7 @@ def _clip(
     """
     ax, ay = a
     ex, ey = b[0] - ax, b[1] - ay
-    length = math.sqrt(ex * ex + ey * ey)
+    length = _edge_length(ex, ey)
     if length == 0.0:
         return pts
     nx, ny = -ey / length, ex / length  # inward unit normal of a CCW edge
@@ -750,7 +751,7 @@ def _outward_crossing(u: Point, w: Point, t: float, a: Point, b: Point) -> Point
     None if that cannot be certified (the caller keeps the outer end point instead)."""
     (ux, uy), (wx, wy) = u, w
     ex, ey = wx - ux, wy - uy
-    length = math.sqrt(ex * ex + ey * ey)
+    length = _edge_length(ex, ey)
     if length == 0.0:
         return None
     cx, cy = ux + t * ex, uy + t * ey
@@ -763,6 +764,19 @@ def _outward_crossing(u: Point, w: Point, t: float, a: Point, b: Point) -> Point
             return (px, py) if orient(a[0], a[1], b[0], b[1], px, py) < 0 else None
         step *= 4.0
     return None
+
+
+def _edge_length(ex: float, ey: float) -> float:
+    """|(ex, ey)|: sqrt(ex^2 + ey^2) (the same floats as the kernels'; ``math.hypot`` rounds
+    differently from libm's), scaled where the squares could overflow or underflow."""
+    length = math.sqrt(ex * ex + ey * ey)
+    if 1e-150 < length < 1e150:
+        return length
+    s = max(abs(ex), abs(ey))
+    if s == 0.0:
+        return 0.0
+    u, w = ex / s, ey / s
+    return s * math.sqrt(u * u + w * w)
 
 
 def _thicken(pts: Sequence[Point]) -> ConvexPolygon:

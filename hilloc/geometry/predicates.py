@@ -11,14 +11,11 @@ are exact for the points as stored: no tolerance anywhere.
 
 from __future__ import annotations
 
-_EPS = 2.0**-53
-#: Shewchuk's ccwerrboundA, (3 + 16 eps) eps, rounded up to a float above it.
-ORIENT_FILTER = (3.0 + 16.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
-#: The same filter for (b - a) x (d - c) with four independent points (two more differences).
-CROSS_FILTER = (4.0 + 32.0 * _EPS) * _EPS * (1.0 + 4 * _EPS)
-#: Added to every filter bound: below it products may have underflowed (relative bounds
-#: fail there), so such determinants are always evaluated exactly.
-UNDERFLOW_GUARD = 1e-280
+# The filter constants are defined with the compiled kernels (numba's cache follows changes
+# of that file only), so that both always read the same values.
+from hilloc.geometry._kernels import CROSS_FILTER, ORIENT_FILTER, UNDERFLOW_GUARD
+
+__all__ = ["CROSS_FILTER", "ORIENT_FILTER", "UNDERFLOW_GUARD", "cross_sign", "orient", "two_sum_error_sign"]
 
 
 def orient(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> int:
