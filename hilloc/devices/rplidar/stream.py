@@ -100,6 +100,18 @@ def _continuous(before: tuple[bool, int], after: tuple[bool, int]) -> bool:
     return not before[0] and min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
 
 
+def _continues_across_gap(before: tuple[bool, int], after: tuple[bool, int], gap_bytes: int) -> bool:
+    """Whether ``after`` can be a sent node that followed the sent node ``before`` with
+    ``gap_bytes`` on the wire between them. The gap holds at most ``gap_bytes // 5`` sent nodes,
+    so the head turned by at most that many steps plus one, each at most ``MAX_ANGLE_STEP_DEG``;
+    and it never turned back by more than one step's jitter (``MAX_ANGLE_BACK_DEG``)."""
+    ahead_q6 = (gap_bytes // p.ScanNode.SIZE + 1) * _STEP_Q6
+    if ahead_q6 + _BACK_Q6 >= p.FULL_TURN_Q6:
+        return True
+    forward = (after[1] - before[1]) % p.FULL_TURN_Q6
+    return forward <= ahead_q6 or forward >= p.FULL_TURN_Q6 - _BACK_Q6
+
+
 class StandardScanStream:
     """Standard-scan nodes from a byte stream that starts right after the SCAN descriptor."""
 
@@ -161,6 +173,13 @@ class StandardScanStream:
                     break
                 if not self._chain(buf, i, RESYNC_CONFIRM_NODES, None):
                     i += 1
+                    continue
+                if (
+                    not aligned
+                    and self._last is not None
+                    and not _continues_across_gap(self._last, _node_fields(buf, i), self._base + i - self._next)
+                ):
+                    i += 1  # a run that does not continue the angle sequence: replayed or garbage
                     continue
                 if not aligned:
                     # A new run: its first node's start is not confirmed (it may begin with
