@@ -69,6 +69,59 @@ def test_garbage_before_the_first_node_and_at_stream_start():
     assert stream.resyncs == 1 and stream.bytes_dropped == 15
 
 
+def _in_order_once(got, sent):
+    return got == sorted(set(got), key=sent.index)
+
+
+@pytest.mark.parametrize("shift", range(5))
+def test_replayed_nodes_are_not_taken_for_a_new_run(shift):
+    """Bytes of nodes sent 20 nodes earlier (aligned or not) form a run of valid, continuous
+    nodes; they do not continue the angle sequence, so nothing of them comes out."""
+    sent = nodes(60, first_deg=30.0)
+    replay = b"".join(sent[10:18])[shift:]
+    data = b"".join(sent[:30]) + replay + b"".join(sent[30:])
+    for chunk in (None, 7):
+        got = as_frames(decode_all(StandardScanStream(), data, chunk))
+        assert set(got) <= set(sent) and _in_order_once(got, sent)  # each sent node once, in order
+        assert sent[40] in got  # the stream after the replay is delivered again
+
+
+def _forged(angle_deg, distance_q2=9000):
+    return p.ScanNode(False, 47, round(angle_deg * 64), distance_q2).encode()
+
+
+def test_a_forged_node_continuous_with_one_neighbour_only_is_not_delivered():
+    """The guarantee in the module doc: a window that passes the protocol's checks but does not
+    continue the angle sequence on both sides is never delivered, nor the node before it."""
+    sent = nodes(40, first_deg=30.0)  # 0.99 deg apart
+    before, after = p.ScanNode.decode(sent[19]).angle_deg, p.ScanNode.decode(sent[20]).angle_deg
+    for angle in (before + 5.0, after - 4.0, before - 3.1, after + 3.1):
+        forged = _forged(angle)
+        data = b"".join(sent[:20]) + forged + b"".join(sent[20:])
+        got = as_frames(decode_all(StandardScanStream(), data, 3))
+        assert forged not in got and set(got) <= set(sent), angle
+    # a node cut by garbage after its angle bytes: its head reads as a node of the right angle, with
+    # garbage for distance, and the next window continues from it but not into the node after
+    cut = sent[20]
+    for at in (3, 4):
+        head = cut[:at] + bytes((0xFF, 0xFF))[: 5 - at]  # 16 m: far from the node before
+        tail = _forged(p.ScanNode.decode(cut).angle_deg + 5.0)[: 5 - (5 - at)]
+        data = b"".join(sent[:20]) + head + tail + cut[at:] + b"".join(sent[21:])
+        got = as_frames(decode_all(StandardScanStream(), data, 5))
+        assert set(got) <= set(sent), at
+
+
+def test_a_node_between_its_neighbours_is_what_a_device_sends():
+    """Why 0 cannot be proven for every stream: 5 garbage bytes that pass both check bits and lie
+    between the angles of their neighbours are, byte for byte, a node a device sends (here with
+    twice the sample rate). A decoder that dropped them would drop real nodes."""
+    sent = nodes(40, first_deg=30.0)
+    forged = _forged((p.ScanNode.decode(sent[19]).angle_deg + p.ScanNode.decode(sent[20]).angle_deg) / 2)
+    device = sent[:20] + [forged] + sent[20:]
+    got = as_frames(decode_all(StandardScanStream(), b"".join(device)))
+    assert forged in got and got == device[: len(got)]
+
+
 def _capsule(start_deg, new_scan=False, distance_q2=4000):
     cabins = tuple(p.Cabin(distance_q2, distance_q2 + 4, 0) for _ in range(16))
     return p.ExpressCapsule(round(start_deg * 64), new_scan, cabins).encode()

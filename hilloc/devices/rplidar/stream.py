@@ -1,4 +1,4 @@
-"""Scan byte streams -> measurements, with resynchronisation that never invents a sample.
+"""Scan byte streams -> measurements; resynchronisation delivers only what the protocol can tell is sent.
 
 Pure: bytes in, samples out, no clock and no I/O. Each sample carries its stream
 position (bytes since the scan's response descriptor) so the reader can stamp it.
@@ -19,11 +19,41 @@ delivered only when both of its ends are confirmed:
 "Continuous" is what a spinning head produces: the angle steps by
 ``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
 node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg and follows
-one without it. About one
-node before a garbage run and two after it are the price: their far ends cannot be
-told from garbage. What remains: a run of exactly 5 bytes that lands inside the chain
-and happens to read as a node continuous with both neighbours (measured: 1.1e-4
-invented samples per random run of 1-40 bytes, ``benchmarks/bench_rplidar_garbage.py``).
+one without it. A new run must also continue the angle sequence of the last node
+delivered: with g bytes between them, at most g // 5 sent nodes were lost, so its
+head lies at most (g // 5 + 1) steps ahead of it, and not behind it by more than
+one step's jitter (replayed bytes of earlier nodes are not a new run).
+
+What this guarantees, and what it cannot. Call a 5-byte window *forged* if its three
+header bytes (flags and angle) are not those of a sent node at that node's own place
+on the wire: garbage, or sent bytes off their place (shifted or replayed). Take a
+stream of sent nodes with garbage inserted anywhere. A delivered sample X that was
+never sent is either forged itself, or has a sent node's header with garbage for its
+distance bytes, and then the window right after it starts inside the garbage and is
+forged. Both lie in X's confirmation chain, so an invented sample needs **one forged
+window that passes both check bits and the angle range and continues the angle
+sequence from the window before it and into the window after it** (or, for the last
+node before a break, into the window before it only, with X's range within
+``TAIL_RANGE_STEP_M`` of the node before X); at the head of a new run, it needs
+``RESYNC_BOUNDARY_NODES`` + 1 such windows in a row. No rule over the bytes can do
+better than one window: 5 bytes that pass the checks and lie between the angles of
+their neighbours are, byte for byte, a node a device sends (a faster sample rate, or
+jitter), so rejecting them rejects real nodes; an adversary (or a replay of the last
+node) forges such a window at will. Zero invented samples is therefore not provable
+for an arbitrary stream. For uniformly random garbage bytes the forged window passes
+with probability at most 1/4 x (9 deg / 512 deg) = 4.4e-3, which bounds the rate per
+garbage run that can hold one whole forged window (measured with
+``benchmarks/bench_rplidar_garbage.py --decoder-events``, per kind of garbage).
+
+What it costs: the intact node just before a garbage run is delivered only when the
+garbage begins inside the next node's distance bytes (that node's header still follows
+it; the fallback above). When the garbage begins at a node boundary or in a header,
+the window before the break reads the same whether its distance bytes were sent or
+are garbage that began right after its header, which happens in 2 runs of 5:
+delivering it would deliver those garbage distances. After a resync the first
+``RESYNC_BOUNDARY_NODES`` nodes only mark the boundary (one boundary node would let
+a half-garbage head through: a run starting 1-2 bytes into a node passes about one
+time in 8).
 
 Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
 Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
