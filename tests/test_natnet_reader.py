@@ -2,7 +2,9 @@
 
 import dataclasses
 import math
+import os
 import socket
+import struct
 import time
 
 import pytest
@@ -147,6 +149,67 @@ def test_frames_from_anyone_but_the_server_are_rejected():
     assert h.rejected == 20 and h.last_rejected.startswith("127.0.0.1:")
     assert all(f.body("robot").x_m != 9.0 for f in frames)
     assert h.frames_missing == 0 and h.frames_out_of_sequence == 0
+    assert_matches_truth(emulator, frames)
+
+
+def _loopback_multicast(group: str, port: int) -> str | None:
+    """None if a datagram sent to ``group`` on the loopback interface comes back, else why not."""
+    try:
+        with (
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx,
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx,
+        ):
+            rx.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            rx.bind(("", port))
+            membership = struct.pack("4s4s", socket.inet_aton(group), socket.inet_aton("127.0.0.1"))
+            rx.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, membership)
+            rx.settimeout(1.0)
+            tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+            tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            tx.sendto(b"probe", (group, port))
+            rx.recvfrom(16)
+    except OSError as e:
+        return f"no loopback multicast here ({group}:{port} via 127.0.0.1: {e})"
+    return None
+
+
+def test_multicast_frames_are_taken_from_the_server_only():
+    """Motive multicasts frames to the group; a third socket on another address multicasts a
+    forged frame to the same group and port: it is counted and dropped, the server's come through."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("", 0))
+        port = probe.getsockname()[1]
+    group = f"239.255.{os.getpid() % 250}.{port % 250 + 1}"  # this process's own group: no cross-talk
+    reason = _loopback_multicast(group, port)
+    if reason:
+        pytest.skip(reason)
+    forged = n.FrameOfData(
+        frame_number=10**6, rigid_bodies=(n.RigidBody(1, (9.0, 0.25, -9.0), (0.0, 0.0, 0.0, 1.0), 0.0, 1),)
+    )
+    datagram = n.packet(n.MessageId.FRAME_OF_DATA, forged.encode((3, 0)))
+
+    def intruder(emulator, reader):
+        assert reader.health().connected
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            sock.bind(("127.0.0.2", 0))
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+            sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            for _ in range(20):
+                sock.sendto(datagram, (group, port))
+                time.sleep(0.01)
+        time.sleep(0.2)
+
+    emulator, reader, frames = run(
+        {"multicast_group": group, "data_port": port},
+        {"multicast_group": group, "data_port": port},
+        seconds=0.5,
+        during=intruder,
+    )
+    h = reader.health()
+    assert emulator.server_info().multicast and h.local_address == "127.0.0.1"
+    assert h.rejected == 20 and h.last_rejected.startswith("127.0.0.2:")
+    assert all(f.body("robot").x_m != 9.0 for f in frames)
+    assert len(frames) >= 0.5 * emulator.frames_sent and h.frames_out_of_sequence == 0
     assert_matches_truth(emulator, frames)
 
 

@@ -4,8 +4,11 @@ It answers CONNECT with SERVER_INFO, REQUEST_MODEL_DEF with MODEL_DEF, ECHO_REQU
 with ECHO_RESPONSE and KEEP_ALIVE silently, and streams FRAME_OF_DATA in unicast to
 every client that connected (to the address the client's CONNECT came from, as
 Motive does for unicast clients) until it has not heard from the client for
-``client_timeout_s``. Rigid bodies come from a ``Scene`` at each frame's time,
-placed in Motive's axes (Y up by default: the floor is the X-Z plane, lab y = -Z).
+``client_timeout_s``; with ``multicast_group`` it streams them instead to that group
+and ``data_port`` from a data socket of its own, on the loopback interface
+(IP_MULTICAST_IF 127.0.0.1, IP_MULTICAST_LOOP), and says so in SERVER_INFO. Rigid
+bodies come from a ``Scene`` at each frame's time, placed in Motive's axes (Y up by
+default: the floor is the X-Z plane, lab y = -Z).
 Faults: packet loss, malformed (truncated) datagrams, a stopped server.
 """
 
@@ -62,6 +65,8 @@ class NatNetEmulator:
         seed: int = 0,
         clock=time.monotonic,
         truth_log_length: int | None = None,
+        multicast_group: str | None = None,
+        data_port: int = 1511,
     ) -> None:
         if version not in n.SUPPORTED:
             raise ValueError(f"NatNet version {version} is not one of {n.SUPPORTED}")
@@ -80,6 +85,9 @@ class NatNetEmulator:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._socket: socket.socket | None = None
+        self.multicast_group = multicast_group
+        self.data_port = data_port
+        self._data_socket: socket.socket | None = None  # multicast frames leave from here
         self._threads: list[threading.Thread] = []
         self._t0 = clock()
         self.frames_sent = 0
@@ -93,6 +101,13 @@ class NatNetEmulator:
         sock.bind(("127.0.0.1", 0))
         sock.settimeout(0.05)
         self._socket = sock
+        if self.multicast_group:
+            data = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            data.bind(("127.0.0.1", 0))
+            data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+            data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            data.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
+            self._data_socket = data
         self._threads = [
             threading.Thread(target=self._serve_commands, name="natnet-emulator-commands", daemon=True),
             threading.Thread(target=self._stream, name="natnet-emulator-stream", daemon=True),
@@ -110,8 +125,9 @@ class NatNetEmulator:
         self._stop.set()
         for t in self._threads:
             t.join(timeout=5)
-        if self._socket:
-            self._socket.close()
+        for sock in (self._socket, self._data_socket):
+            if sock:
+                sock.close()
 
     def __enter__(self) -> NatNetEmulator:
         self.start()
@@ -127,6 +143,8 @@ class NatNetEmulator:
     # ----- packets --------------------------------------------------------------------------
     def server_info(self) -> n.ServerInfo:
         sender = n.Sender.make("Motive", (2, 1, 0, 0), (*self.version, 0, 0))
+        if self.multicast_group:
+            return n.ServerInfo(sender, CLOCK_FREQUENCY_HZ, self.data_port, True, self.multicast_group)
         return n.ServerInfo(sender, CLOCK_FREQUENCY_HZ, self.address[1], False, "239.255.42.99")
 
     def model_definitions(self) -> n.ModelDefinitions:
@@ -207,17 +225,20 @@ class NatNetEmulator:
             pose = self.scene.robot(now)
             self.truth_log.append((number, now, pose.x, pose.y, pose.heading))
             datagram = n.packet(n.MessageId.FRAME_OF_DATA, frame.encode(self.version))
-            with self._lock:
-                clients = [c for c, seen in self._clients.items() if now - seen < self.client_timeout_s]
+            if self.multicast_group:
+                clients = [(self.multicast_group, self.data_port)]
+            else:
+                with self._lock:
+                    clients = [c for c, seen in self._clients.items() if now - seen < self.client_timeout_s]
             for client in clients:
                 if self._rng.random() < self.loss_probability:
                     continue
                 out = datagram
                 if self._rng.random() < self.malformed_probability:
                     out = datagram[: int(self._rng.integers(4, len(datagram)))]
-                self._send(out, client)
+                self._send(out, client, self._data_socket or self._socket)
             self.frames_sent += 1
 
-    def _send(self, datagram: bytes, client: tuple[str, int]) -> None:
+    def _send(self, datagram: bytes, client: tuple[str, int], sock: socket.socket | None = None) -> None:
         with contextlib.suppress(OSError):
-            self._socket.sendto(datagram, client)
+            (sock or self._socket).sendto(datagram, client)
