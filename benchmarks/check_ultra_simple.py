@@ -8,8 +8,10 @@ Build the SDK outside the repository (never commit it), then point this at the b
 
 The emulator serves a pty (``pty=True``); ultra_simple opens it as a serial port, reads
 info and health, asks GET_LIDAR_CONF for the typical scan mode and its details, starts
-it and prints every revolution. This prints the requests it sent, the revolutions it
-printed and how many printed samples are not among those the emulator sent (must be 0).
+it (an A1 on firmware 1.29: Sensitivity, ultra capsules) and prints every revolution.
+This prints the requests it sent, the revolutions it printed and how many printed
+samples with a return are not among those the emulator sent (must be 0; the SDK's
+``ascendScanData`` gives samples without a return interpolated angles of its own).
 """
 
 from __future__ import annotations
@@ -57,12 +59,14 @@ def main() -> None:
     sent = set()
     for a, b in itertools.pairwise(emulator.capsule_log):
         if a is not None and b is not None:
-            for n in p.capsule_nodes(p.ExpressCapsule.decode(a), p.ExpressCapsule.decode(b)):
+            for n in p.capsule_pair_nodes(a, b):
                 sent.add((f"{n.angle_z_q14 * 90.0 / 16384.0:03.2f}", f"{n.distance_q2 / 4.0:08.2f}"))
     printed = re.findall(r"theta: (\S+) Dist: (\S+) Q", out)
+    returns = [s for s in printed if float(s[1]) > 0]  # no-return angles are re-interpolated by ascendScanData
     revolutions = sum(1 for line in lines if line.startswith("S "))
+    strays = sum(s not in sent for s in returns)
     print(f"exit code {client.returncode}; revolutions printed {revolutions}; samples printed {len(printed)}, "
-          f"not among those sent {sum(s not in sent for s in printed)}")  # fmt: skip
+          f"{len(returns)} with a return, of those not among the samples sent {strays}")  # fmt: skip
 
 
 if __name__ == "__main__":

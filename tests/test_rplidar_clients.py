@@ -3,6 +3,7 @@ its request parser against cut and stray requests."""
 
 import contextlib
 import itertools
+import math
 import queue
 import time
 
@@ -47,10 +48,12 @@ def test_pyrplidar_on_the_pty(pty_emulator, capsys):
         assert (rate.t_standard, rate.t_express) == (500, 250)
         modes = lidar.get_scan_modes()
         assert [(m.name, m.us_per_sample / 256, m.max_distance / 256, m.ans_type) for m in modes] == [
-            ("Standard", 500, 12, 0x81),
+            ("Standard", 500, 12, 0x81),  # what an A1M8 on firmware 1.29 lists (the emulator's sources)
             ("Express", 250, 12, 0x82),
+            ("Boost", 126, 12, 0x84),
+            ("Sensitivity", 126, 12, 0x84),
         ]
-        assert lidar.get_scan_mode_typical() == 1
+        assert lidar.get_scan_mode_typical() == 3
 
         scan = list(itertools.islice(lidar.start_scan()(), 600))
         _stop(lidar)
@@ -125,12 +128,14 @@ def test_lidar_conf_answers_follow_the_sdk_layout():
 
     try:
         assert conf(0x01) == (330).to_bytes(2, "little") + b"\x00\x00"  # rpm, pwm reference
-        assert conf(0x70) == b"\x02\x00"
-        assert conf(0x7C) == b"\x01\x00"
+        assert conf(0x70) == b"\x04\x00"
+        assert conf(0x7C) == b"\x03\x00"  # Sensitivity, as a firmware 1.29 A1 answers
         assert conf(0x71, 1) == (250 * 256).to_bytes(4, "little")
+        assert conf(0x71, 3) == (126 * 256).to_bytes(4, "little")
         assert conf(0x74, 0) == (12 * 256).to_bytes(4, "little")
-        assert conf(0x75, 0) == b"\x81" and conf(0x75, 1) == b"\x82"
-        assert conf(0x7F, 1) == b"Express\x00"
+        assert [conf(0x75, m) for m in range(4)] == [b"\x81", b"\x82", b"\x84", b"\x84"]
+        assert conf(0x7F, 1) == b"Express\x00" and conf(0x7F, 2) == b"Boost\x00"
+        assert conf(0x7F, 3) == b"Sensitivity\x00"
         port.write(p.encode_request(p.Command.GET_LIDAR_CONF, p.LidarConf(0x71, b"\x07\x00").encode()))
         assert port.read(7) == b""  # no mode 7: silence, as for any entry the device does not know
     finally:
@@ -143,3 +148,41 @@ def test_the_standalone_emulator_prints_its_port(capsys):
 
     assert main(["--pty", "--seconds", "0.2"]) == 0
     assert capsys.readouterr().out.startswith("/dev/pts/")
+
+
+@pytest.mark.parametrize("mode", [2, 3])
+def test_boost_and_sensitivity_stream_ultra_capsules(mode):
+    """EXPRESS_SCAN with the Boost or Sensitivity mode id: descriptor 0x84 and 132-byte ultra
+    capsules; decoded as Slamtec's SDK does, every sample is one the emulator measured along its
+    reported angle, its range within the noise bound plus the format's quantisation step."""
+    emu = RPLidarEmulator(Scene(), lab.LIDAR_POSES[0], SERIAL, range_bound_m=0.02)
+    port = serial.serial_for_url(emu.start(), timeout=2.0)
+    try:
+        port.write(p.encode_request(p.Command.EXPRESS_SCAN, bytes((mode, 0, 0, 0, 0))))
+        descriptor = p.ResponseDescriptor.decode(port.read(7))
+        data = port.read(30 * p.UltraCapsule.SIZE)
+        port.write(p.encode_request(p.Command.STOP))
+    finally:
+        port.close()
+        emu.close()
+    assert (descriptor.length, descriptor.send_mode, descriptor.data_type) == (132, p.SendMode.MULTIPLE, 0x84)
+    capsules = [p.UltraCapsule.decode(data, k * 132) for k in range(30)]
+    assert capsules[0].new_scan and not any(c.new_scan for c in capsules[1:])
+    nodes = [n for a, b in itertools.pairwise(capsules) for n in p.ultra_capsule_nodes(a, b)]
+    truth = list(emu.truth_log)[: len(nodes)]
+    assert [(n.angle_z_q14, n.distance_q2) for n in nodes] == [((q6 << 8) // 90, q2) for _, _, _, q6, q2 in truth]
+    returns = [(q2 / 4000, r, math.radians(q6 / 64), d) for _, d, r, q6, q2 in truth if q2]
+    assert len(returns) > 0.9 * len(nodes)
+    for reported, true_range, device_rad, direction in returns:
+        step_m = 2.0 ** p.varbitscale_decode(p.varbitscale_encode(round(reported * 1000)))[1] / 1000
+        assert abs(reported - true_range) <= 0.02 + step_m + 0.0005  # noise, the format's step, 1 mm rounding
+        assert abs(math.remainder(direction + device_rad, 2 * math.pi)) < 1e-12  # measured along its angle
+    assert sum(n.start for n in nodes) >= 1  # 29 capsules of 96 at 7.9 k/s: 0.35 s, two turns at 5.5 Hz
+
+
+def test_varbitscale_round_trip():
+    for mm in range(p.ULTRA_MAX_MM + 1):
+        decoded, level = p.varbitscale_decode(p.varbitscale_encode(mm))
+        assert mm - (1 << level) < decoded <= mm
+    with pytest.raises(p.ProtocolError):
+        p.varbitscale_encode(p.ULTRA_MAX_MM + 1)

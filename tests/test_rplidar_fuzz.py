@@ -22,6 +22,7 @@ SEEDS = {
     "node": [p.ScanNode(True, 47, 1000, 4000).encode()],
     "capsule": list(CAPSULES),
     "conf": [p.LidarConf(0x71, b"\x01\x00").encode()],
+    "ultra": [p.UltraCapsule(100 * 64, False, tuple(p.UltraCabin(1000 + k, -3, 0x1FF) for k in range(32))).encode()],
 }
 
 
@@ -52,6 +53,7 @@ DECODERS = {
     "node": lambda raw: (p.ScanNode.is_valid_frame(raw), p.ScanNode.is_valid_frame(raw, 3), p.ScanNode.decode(raw)),
     "capsule": lambda raw: (p.ExpressCapsule.is_valid_frame(raw), p.ExpressCapsule.decode(raw)),
     "conf": lambda raw: p.LidarConf.decode(raw).mode_id,
+    "ultra": lambda raw: (p.UltraCapsule.is_valid_frame(raw), p.ultra_capsule_nodes(*[p.UltraCapsule.decode(raw)] * 2)),
 }
 
 

@@ -66,7 +66,7 @@ def audit_express(capsule_log, truth_log, scans) -> Audit:
     expected: set[tuple[int, int]] = set()
     for a, b in itertools.pairwise(capsule_log):
         if a is not None and b is not None:
-            for n in p.capsule_nodes(p.ExpressCapsule.decode(a), p.ExpressCapsule.decode(b)):
+            for n in p.capsule_pair_nodes(a, b):
                 expected.add((n.angle_z_q14, n.distance_q2))
     delivered = never_sent = 0
     for scan in scans:

@@ -2,12 +2,16 @@
 or, with ``pty=True``, on a pseudo-terminal that serial-port clients open as a device.
 
 It answers STOP, RESET (with the A1's ASCII banner), GET_INFO, GET_HEALTH,
-GET_SAMPLERATE, SCAN, FORCE_SCAN, EXPRESS_SCAN (legacy capsules, working mode 0
-or the Express mode id 1) and GET_LIDAR_CONF (firmware 1.24+: desired rotation
+GET_SAMPLERATE, SCAN, FORCE_SCAN, EXPRESS_SCAN (working mode 0 or the Express
+mode id 1: legacy capsules; the Boost and Sensitivity mode ids 2 and 3: ultra
+capsules, answer type 0x84) and GET_LIDAR_CONF (firmware 1.24+: desired rotation
 speed, scan mode count, typical mode, and per mode its sample duration, maximum
 distance, answer type and name, as Slamtec's SDK 2.x reads them before it starts
-a scan); it ignores SET_MOTOR_PWM and unknown requests as the A1 does. A request
-cut short is given up after ``REQUEST_TIMEOUT_S`` (``protocol.RequestParser``).
+a scan). The modes are those an A1M8 (hardware 7) on firmware 1.29 lists:
+Standard 2 k, Express 4 k, Boost and Sensitivity 7.9 k samples/s, 12 m, the typical
+one Sensitivity (sources at ``STANDARD_MODE_ID``). It ignores SET_MOTOR_PWM and
+unknown requests as the A1 does. A request cut short is given up after
+``REQUEST_TIMEOUT_S`` (``protocol.RequestParser``).
 Ranges come from ray casting a ``Scene`` at each sample's time from the lidar's
 true pose, with noise drawn inside (``bearing_bound_rad``, ``range_bound_m``),
 quantised as the device does. Bytes leave no faster than 115200 baud allows, at
@@ -50,10 +54,24 @@ from hilloc.simulation.world import Pose2D
 BANNER = b"RP LIDAR System.\r\nFirmware Ver 1.29 - rc1, HW Ver 7\r\nModel: 18\r\n"
 BYTES_PER_SECOND = p.BAUD_RATE / 10  # 8N1: ten bits a byte
 REQUEST_TIMEOUT_S = 0.05
-#: The scan modes this emulator streams. A real A1M8 on firmware 1.29 lists more (e.g.
-#: Boost) in answer formats this emulator does not produce, so they are not offered.
+#: The scan modes of an A1M8 (hardware 7) on firmware 1.29, ids as its GET_LIDAR_CONF
+#: numbers them. Sources (public logs of Slamtec's own drivers): ``sllidar_node`` lists
+#: "Standard 2.0K, Express 3.9K, Boost 7.9K, Sensitivity 7.9K", 12 m each, for an A1;
+#: ``rplidar_ros`` with no scan_mode set (so the typical mode) on "Firmware Ver: 1.29,
+#: Hardware Rev: 7" reports "current scan mode: Sensitivity, sample rate: 8 Khz, max_distance:
+#: 12.0 m". Older A1s (firmware 1.24, hardware 5) list Standard, Express and Boost only, and
+#: one other A1 log adds Stability 5.0K. Answer types are the SDK header's
+#: (``SL_LIDAR_ANS_TYPE_MEASUREMENT`` 0x81, ``..._CAPSULED`` 0x82, ``..._CAPSULED_ULTRA`` 0x84).
 STANDARD_MODE_ID = 0
 EXPRESS_MODE_ID = 1
+BOOST_MODE_ID = 2
+SENSITIVITY_MODE_ID = 3
+#: Boost and Sensitivity: 7.9 k samples/s.
+ULTRA_SAMPLE_US = 126.0
+ULTRA_DESCRIPTOR = p.ResponseDescriptor(p.UltraCapsule.SIZE, p.SendMode.MULTIPLE, p.DataType.MEASUREMENT_CAPSULED_ULTRA)
+#: The raw angle of an ultra capsule leads the reported ones by about this much (the SDK
+#: subtracts 3.5-8 deg, depending on the distance).
+_ULTRA_LEAD_DEG = 8.0
 
 
 class _SocketLink:
@@ -165,7 +183,7 @@ class RPLidarEmulator:
         #: reported angle q6, reported distance q2); the newest ``truth_log_length`` (None: all,
         #: for tests; a long-running service passes a bound, ~2000 samples/s add up).
         self.truth_log: deque[tuple[float, float, float, int, int]] = deque(maxlen=truth_log_length)
-        #: Every express capsule sent, in order (with ``None`` where a scan was restarted).
+        #: Every express or ultra capsule sent, in order (``None`` where a scan was restarted).
         self.capsule_log: deque[bytes | None] = deque(maxlen=truth_log_length)
         self.garbage_log: deque[int] = deque(maxlen=truth_log_length)  # the length of every garbage run sent
         self.connections = 0
@@ -177,8 +195,12 @@ class RPLidarEmulator:
         self.scan_modes = (
             p.ScanMode(STANDARD_MODE_ID, "Standard", standard_sample_us, 12.0, p.DataType.MEASUREMENT),
             p.ScanMode(EXPRESS_MODE_ID, "Express", express_sample_us, 12.0, p.DataType.MEASUREMENT_CAPSULED),
+            p.ScanMode(BOOST_MODE_ID, "Boost", ULTRA_SAMPLE_US, 12.0, p.DataType.MEASUREMENT_CAPSULED_ULTRA),
+            p.ScanMode(
+                SENSITIVITY_MODE_ID, "Sensitivity", ULTRA_SAMPLE_US, 12.0, p.DataType.MEASUREMENT_CAPSULED_ULTRA
+            ),
         )
-        self.typical_mode_id = EXPRESS_MODE_ID
+        self.typical_mode_id = SENSITIVITY_MODE_ID
 
     # ----- life cycle -----------------------------------------------------------------------
     def start(self) -> str:
@@ -281,6 +303,7 @@ class RPLidarEmulator:
     def _session(self, link) -> None:
         parser = p.RequestParser(REQUEST_TIMEOUT_S)
         scanning: str | None = None
+        ultra: _UltraScan | None = None
         next_sample_time = 0.0
         sample_index = 0
         express_pending: list[tuple[float, float, float]] = []
@@ -300,10 +323,17 @@ class RPLidarEmulator:
                     starts_scan = request.command in (p.Command.SCAN, p.Command.FORCE_SCAN, p.Command.EXPRESS_SCAN)
                     if starts_scan and reply is not None:
                         next_sample_time, sample_index, express_pending, previous_capsule = now, 0, [], None
+                        ultra = _UltraScan(self, now) if scanning == "ultra" else None
                         self.capsule_log.append(None)
                     if reply and not self._send(link, reply):
                         return
-                if scanning and now >= self.faults.stalled_until:
+                if scanning == "ultra" and now >= self.faults.stalled_until:
+                    payload = ultra.capsules_until(now)
+                    if payload:
+                        payload, next_noise = self._add_line_noise(payload, now, next_noise)
+                        if not self._send(link, payload):
+                            return
+                elif scanning and now >= self.faults.stalled_until:
                     payload = bytearray()
                     sample_us = self.sample_rate.standard_us if scanning == "standard" else self.sample_rate.express_us
                     while next_sample_time <= now:
@@ -360,6 +390,8 @@ class RPLidarEmulator:
             return "standard", p.DESCRIPTORS[p.Command.SCAN].encode()
         if command == p.Command.EXPRESS_SCAN and request.payload[:1] in (b"\x00", bytes((EXPRESS_MODE_ID,))):
             return "express", p.DESCRIPTORS[p.Command.EXPRESS_SCAN].encode()
+        if command == p.Command.EXPRESS_SCAN and request.payload[:1] in (bytes((BOOST_MODE_ID, SENSITIVITY_MODE_ID))):
+            return "ultra", ULTRA_DESCRIPTOR.encode()
         if command == p.Command.GET_LIDAR_CONF:
             answer = self._conf(request.payload)
             if answer is not None:
@@ -437,6 +469,100 @@ class RPLidarEmulator:
         distances = [q2 & 0xFFFC for _, q2 in reported]
         cabins = tuple(p.Cabin(distances[2 * k], distances[2 * k + 1], 0) for k in range(16))
         return p.ExpressCapsule(reported[0][0], first, cabins).encode()
+
+
+class _UltraScan:
+    """The Boost / Sensitivity stream of one scan: ultra capsules of 96 samples. The SDK
+    reports a sample at its raw angle (interpolated between two capsules' start angles) less
+    a compensation that depends on the reported distance; the emulated beam measures along
+    that reported angle (found by fixed-point iteration), so every reported sample is a ray
+    cast at its reported angle and time, with range noise, quantised as the format does."""
+
+    SAMPLES = 96
+
+    def __init__(self, emulator: RPLidarEmulator, t0: float) -> None:
+        self.e = emulator
+        self.t0 = t0
+        self.period_s = ULTRA_SAMPLE_US * 1e-6
+        self.index = 0  # the next capsule to send
+        self._first_major: tuple[int, tuple] | None = None  # (capsule index, its first sample), cached
+
+    def _start_q6(self, k: int) -> int:
+        t = self.t0 + k * self.SAMPLES * self.period_s
+        device_deg = -math.degrees(beam_direction(t, self.e.rotation_hz)) + _ULTRA_LEAD_DEG
+        return round(device_deg * 64) % p.FULL_TURN_Q6
+
+    def _raw_q16(self, k: int) -> list[int]:
+        a = p.UltraCapsule(self._start_q6(k), False, ())
+        b = p.UltraCapsule(self._start_q6(k + 1), False, ())
+        return p.ultra_raw_angles_q16(a, b)
+
+    def _measure(self, t: float, raw_q16: int, quantise) -> tuple:
+        """(reported mm, truth row) of the sample at raw angle ``raw_q16``: a ray cast along the
+        angle the SDK will report for it, the reported distance quantised by ``quantise``."""
+        noise = self.e._rng.uniform(-self.e.range_bound_m, self.e.range_bound_m)
+        angle_q6 = p.ultra_angle_q6(raw_q16, 0xFFFF)
+        for _ in range(6):
+            direction = -math.radians(angle_q6 / 64)
+            true_range = self.e.scene.ray_cast((self.e.pose.x, self.e.pose.y), self.e.pose.heading + direction, t)
+            mm = quantise(round(max(0.0, true_range + noise) * 1000)) if math.isfinite(true_range) else 0
+            reported = p.ultra_angle_q6(raw_q16, mm << 2)
+            if mm == 0 or reported == angle_q6:
+                return mm, (t, direction, true_range, reported, mm << 2)
+            angle_q6 = reported
+        return 0, (t, direction, true_range, p.ultra_angle_q6(raw_q16, 0), 0)  # no fixed point: no return
+
+    @staticmethod
+    def _major_quantiser(mm: int) -> int:
+        return p.varbitscale_decode(p.varbitscale_encode(mm))[0] if mm <= p.ULTRA_MAX_MM else 0
+
+    @staticmethod
+    def _predict_quantiser(base: int, level: int):
+        def quantise(mm: int) -> int:
+            predict = round((mm - base) / (1 << level))
+            value = (predict << level) + base
+            return value if -0x1FF <= predict <= 0x1FE and value > 0 else 0
+
+        return quantise
+
+    def _first(self, k: int) -> tuple:
+        """Capsule k's first sample (cached: capsule k - 1's last cabin predicts from it)."""
+        if self._first_major is None or self._first_major[0] != k:
+            t = self.t0 + k * self.SAMPLES * self.period_s
+            self._first_major = (k, self._measure(t, self._raw_q16(k)[0], self._major_quantiser))
+        return self._first_major[1]
+
+    def capsules_until(self, now: float) -> bytes:
+        """The capsules whose samples, and the next capsule's first, have all been taken."""
+        out = b""
+        while self.t0 + (self.index + 1) * self.SAMPLES * self.period_s <= now:
+            out += self._capsule(self.index)
+            self.index += 1
+        return out
+
+    def _capsule(self, k: int) -> bytes:
+        raw = self._raw_q16(k)
+        t = [self.t0 + (k * self.SAMPLES + i) * self.period_s for i in range(self.SAMPLES)]
+        firsts = [self._first(k)] + [self._measure(t[3 * c], raw[3 * c], self._major_quantiser) for c in range(1, 32)]
+        first_next = self._first(k + 1)  # after this capsule's: the cache then holds the next one
+        majors = [mm for mm, _ in firsts] + [first_next[0]]
+        cabins = []
+        samples = {3 * c: firsts[c] for c in range(32)}
+        for c in range(32):
+            major, level = p.varbitscale_decode(p.varbitscale_encode(majors[c]))
+            nxt, nxt_level = p.varbitscale_decode(p.varbitscale_encode(majors[c + 1]))
+            base1, level1 = (nxt, nxt_level) if major == 0 and nxt else (major, level)
+            predicts = []
+            for i, (base, shift) in ((3 * c + 1, (base1, level1)), (3 * c + 2, (nxt, nxt_level))):
+                mm, row = self._measure(t[i], raw[i], self._predict_quantiser(base, shift))
+                samples[i] = (mm, row)
+                predicts.append(0x1FF if mm == 0 else (mm - base) >> shift)
+            cabins.append(p.UltraCabin(p.varbitscale_encode(major), *predicts))
+        for i in range(self.SAMPLES):
+            self.e.truth_log.append(samples[i][1])
+        capsule = p.UltraCapsule(self._start_q6(k), k == 0, tuple(cabins)).encode()
+        self.e.capsule_log.append(capsule)
+        return capsule
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -44,6 +44,7 @@ class DataType(IntEnum):
     LIDAR_CONF = 0x20
     MEASUREMENT = 0x81
     MEASUREMENT_CAPSULED = 0x82
+    MEASUREMENT_CAPSULED_ULTRA = 0x84  # Boost and Sensitivity modes of an A1 on firmware 1.29
 
 
 class SendMode(IntEnum):
@@ -420,6 +421,166 @@ def capsule_nodes(previous: ExpressCapsule, current: ExpressCapsule) -> list[Exp
             quality = 0x2F if distance_q2 else 0
             nodes.append(ExpressNode(start, quality, (angle_q6 << 8) // 90, distance_q2))
     return nodes
+
+
+#: Slamtec's variable bit scale for the 12-bit major distance of an ultra cabin: codes from
+#: each base on stand for millimetres from each target on, in steps of 2**level.
+_VBS_LEVELS = ((3328, 1 << 14, 4), (1792, 1 << 12, 3), (1280, 1 << 11, 2), (512, 1 << 9, 1), (0, 0, 0))
+#: The largest distance (mm) the 12-bit major can stand for.
+ULTRA_MAX_MM = (1 << 14) + ((0xFFF - 3328) << 4)
+#: A 10-bit predict field with one of these values stands for no return.
+_NO_PREDICT = (0x1FF, -0x200)
+
+
+def varbitscale_decode(code: int) -> tuple[int, int]:
+    """(millimetres, scale level) of a 12-bit major distance code."""
+    for base, target, level in _VBS_LEVELS:
+        if code >= base:
+            return target + ((code - base) << level), level
+    raise ProtocolError(f"varbitscale code {code} is negative")
+
+
+def varbitscale_encode(mm: int) -> int:
+    """The 12-bit code whose decoding is nearest ``mm`` (0..ULTRA_MAX_MM) from below."""
+    if not 0 <= mm <= ULTRA_MAX_MM:
+        raise ProtocolError(f"distance {mm} mm is outside 0..{ULTRA_MAX_MM} mm of an ultra capsule")
+    for base, target, level in _VBS_LEVELS:
+        if mm >= target:
+            return base + ((mm - target) >> level)
+    raise AssertionError("unreachable: the last level starts at 0")
+
+
+def _signed10(bits: int) -> int:
+    return bits - 0x400 if bits & 0x200 else bits
+
+
+@dataclass(frozen=True)
+class UltraCabin:
+    """Three measurements of an ultra capsule in one little-endian u32: a 12-bit major
+    distance (varbitscale) and two signed 10-bit predictions, in steps of the scale level of
+    this cabin's major (the second) and of the next cabin's (the third)."""
+
+    major: int
+    predict1: int
+    predict2: int
+
+    def word(self) -> int:
+        return (self.major & 0xFFF) | ((self.predict1 & 0x3FF) << 12) | ((self.predict2 & 0x3FF) << 22)
+
+    @classmethod
+    def from_word(cls, word: int) -> UltraCabin:
+        return cls(word & 0xFFF, _signed10((word >> 12) & 0x3FF), _signed10(word >> 22))
+
+
+@dataclass(frozen=True)
+class UltraCapsule:
+    """A 132-byte ultra capsule (answer type 0x84): sync nibbles and checksum as an express
+    capsule's, the start angle q6 with the new-scan flag, and 32 cabins of 3 measurements."""
+
+    start_angle_q6: int
+    new_scan: bool
+    cabins: tuple[UltraCabin, ...]
+
+    SIZE = 132
+
+    @classmethod
+    def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
+        if offset < 0 or len(raw) - offset < cls.SIZE:
+            return False
+        b0, b1 = raw[offset], raw[offset + 1]
+        if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
+            return False
+        expected = (b0 & 0xF) | ((b1 & 0xF) << 4)
+        return ExpressCapsule.checksum_of(raw[offset + 2 : offset + cls.SIZE]) == expected
+
+    @classmethod
+    def decode(cls, raw: bytes | bytearray, offset: int = 0) -> UltraCapsule:
+        _need(raw, offset, cls.SIZE, "ultra capsule")
+        if not cls.is_valid_frame(raw, offset):
+            raise ProtocolError(f"ultra capsule at offset {offset}: sync nibbles or checksum wrong")
+        word = struct.unpack_from("<H", raw, offset + 2)[0]
+        if word & 0x7FFF >= FULL_TURN_Q6:
+            raise ProtocolError(
+                f"ultra capsule at offset {offset}: start angle {(word & 0x7FFF) / 64:.3f} deg "
+                f"(bytes {offset + 2}-{offset + 3}), expected below 360"
+            )
+        words = struct.unpack_from("<32I", raw, offset + 4)
+        return cls(word & 0x7FFF, bool(word & 0x8000), tuple(UltraCabin.from_word(w) for w in words))
+
+    def encode(self) -> bytes:
+        body = struct.pack("<H", (self.start_angle_q6 & 0x7FFF) | (0x8000 if self.new_scan else 0))
+        body += struct.pack("<32I", *(c.word() for c in self.cabins))
+        checksum = ExpressCapsule.checksum_of(body)
+        return bytes((0xA0 | (checksum & 0xF), 0x50 | (checksum >> 4))) + body
+
+
+def ultra_distances_mm(previous: UltraCapsule, current: UltraCapsule) -> list[int]:
+    """The 96 distances (mm, 0: no return) of ``previous``; its last cabin's third one is
+    predicted from ``current``'s first major (Slamtec SDK 2.x, ultra capsules)."""
+    majors = [c.major for c in previous.cabins] + [current.cabins[0].major]
+    out = []
+    for k, cabin in enumerate(previous.cabins):
+        major, level = varbitscale_decode(majors[k])
+        next_major, next_level = varbitscale_decode(majors[k + 1])
+        base1, level1 = (next_major, next_level) if major == 0 and next_major else (major, level)
+        out.append(major)
+        for predict, base, shift in ((cabin.predict1, base1, level1), (cabin.predict2, next_major, next_level)):
+            out.append(0 if predict in _NO_PREDICT else (predict << shift) + base)
+    return out
+
+
+#: Slamtec SDK 2.x: the angle an ultra sample is reported at lies this far (q16 radians)
+#: behind the raw angle interpolated between capsule start angles, less a term in 1/distance.
+_ULTRA_OFFSET_NEAR_Q16 = int(7.5 * 3.1415926535 * 65536 / 180.0)
+_ULTRA_OFFSET_FAR_Q16 = int(8 * 3.1415926535 * 65536 / 180)
+
+
+def ultra_angle_offset_q16(distance_q2: int) -> int:
+    """The angle compensation (q16 degrees) the SDK subtracts from an ultra sample's raw angle."""
+    offset_rad_q16 = _ULTRA_OFFSET_NEAR_Q16
+    if distance_q2 >= 50 * 4:
+        k2 = 98361 // distance_q2
+        offset_rad_q16 = _ULTRA_OFFSET_FAR_Q16 - (k2 << 6) - (k2 * k2 * k2) // 98304
+    return int(offset_rad_q16 * 180 / 3.14159265)
+
+
+def ultra_raw_angles_q16(previous: UltraCapsule, current: UltraCapsule) -> list[int]:
+    """The 96 raw angles (q16 degrees, before compensation, not wrapped) of ``previous``."""
+    prev_q8 = previous.start_angle_q6 << 2
+    diff_q8 = (current.start_angle_q6 << 2) - prev_q8
+    if diff_q8 < 0:
+        diff_q8 += 360 << 8
+    step_q16 = (diff_q8 << 3) // 3
+    return [(prev_q8 << 8) + k * step_q16 for k in range(96)]
+
+
+def ultra_angle_q6(raw_q16: int, distance_q2: int) -> int:
+    """The reported angle (q6, in [0, 360 deg)) of an ultra sample at ``raw_q16``."""
+    angle_q6 = (raw_q16 - ultra_angle_offset_q16(distance_q2)) >> 10
+    return angle_q6 % FULL_TURN_Q6
+
+
+def ultra_capsule_nodes(previous: UltraCapsule, current: UltraCapsule) -> list[ExpressNode]:
+    """The 96 measurements of ``previous``, as Slamtec's SDK 2.x decodes two consecutive
+    ultra capsules (quality 0x2F where there is a return)."""
+    raw = ultra_raw_angles_q16(previous, current)
+    step_q16 = raw[1] - raw[0]
+    full_q16 = 360 << 16
+    nodes = []
+    for raw_q16, mm in zip(raw, ultra_distances_mm(previous, current), strict=True):
+        distance_q2 = mm << 2
+        start = (raw_q16 + step_q16) % full_q16 < step_q16
+        angle_q6 = ultra_angle_q6(raw_q16, distance_q2)
+        nodes.append(ExpressNode(start, 0x2F if distance_q2 else 0, (angle_q6 << 8) // 90, distance_q2))
+    return nodes
+
+
+def capsule_pair_nodes(previous: bytes, current: bytes) -> list[ExpressNode]:
+    """The measurements of the capsule ``previous`` (express or ultra, by its size) as the SDK
+    decodes it when ``current`` follows it."""
+    if len(previous) == UltraCapsule.SIZE:
+        return ultra_capsule_nodes(UltraCapsule.decode(previous), UltraCapsule.decode(current))
+    return capsule_nodes(ExpressCapsule.decode(previous), ExpressCapsule.decode(current))
 
 
 @dataclass(frozen=True)
