@@ -32,28 +32,37 @@ never sent is either forged itself, or has a sent node's header with garbage for
 distance bytes, and then the window right after it starts inside the garbage and is
 forged. Both lie in X's confirmation chain, so an invented sample needs **one forged
 window that passes both check bits and the angle range and continues the angle
-sequence from the window before it and into the window after it** (or, for the last
-node before a break, into the window before it only, with X's range within
-``TAIL_RANGE_STEP_M`` of the node before X); at the head of a new run, it needs
-``RESYNC_BOUNDARY_NODES`` + 1 such windows in a row. No rule over the bytes can do
-better than one window: 5 bytes that pass the checks and lie between the angles of
-their neighbours are, byte for byte, a node a device sends (a faster sample rate, or
-jitter), so rejecting them rejects real nodes; an adversary (or a replay of the last
-node) forges such a window at will. Zero invented samples is therefore not provable
-for an arbitrary stream. For uniformly random garbage bytes the forged window passes
-with probability at most 1/4 x (9 deg / 512 deg) = 4.4e-3, which bounds the rate per
-garbage run that can hold one whole forged window (measured with
-``benchmarks/bench_rplidar_garbage.py --decoder-events``, per kind of garbage).
+sequence from the window before it and into the window after it**; the exceptions
+are a forged first node right after the descriptor (into the window after it only)
+and the fallback above (the forged window after X continues from X only, and X's
+range is within ``TAIL_RANGE_STEP_M`` of the node before X). After a resync the
+boundary nodes are what gives a forged head a window before it. No rule over the
+bytes can do better than one window: 5 bytes that pass the checks and lie between
+the angles of their neighbours are, byte for byte, a node a device sends (an extra
+node could be told from the step between nodes only if the angle jitter were below a
+quarter of that step; the emulated A1 steps 1 deg with +-1 deg of bearing noise), so
+rejecting them rejects real nodes; an adversary, or a replay of the last node, forges
+such a window at will. Zero invented samples is therefore not
+provable for an arbitrary stream. For uniformly random garbage bytes a forged window
+passes with probability at most 1/4 x (9 deg / 512 deg) = 4.4e-3. Only a run of exactly
+5 bytes needs just one: a run of 5k bytes needs k forged windows in a row, and any other
+length moves the grid, so the chain breaks and the new run's boundary nodes and first
+node must all be forged (``benchmarks/bench_rplidar_garbage.py --decoder-events``, 3 x
+100 000 runs each: 6e-5 to 9e-5 invented samples per random run of 1-40 bytes, 3.3e-3 to
+3.6e-3 per run of exactly 5, 1e-5 to 3e-5 per run of 10, 1.7e-3 to 2.2e-3 per replay of
+recently sent bytes).
 
-What it costs: the intact node just before a garbage run is delivered only when the
-garbage begins inside the next node's distance bytes (that node's header still follows
-it; the fallback above). When the garbage begins at a node boundary or in a header,
-the window before the break reads the same whether its distance bytes were sent or
-are garbage that began right after its header, which happens in 2 runs of 5:
-delivering it would deliver those garbage distances. After a resync the first
-``RESYNC_BOUNDARY_NODES`` nodes only mark the boundary (one boundary node would let
-a half-garbage head through: a run starting 1-2 bytes into a node passes about one
-time in 8).
+What it costs (same benchmark: of the intact nodes 3, 2, 1 before a run 100 %, 98.6 %,
+39.6 % are delivered, of those 1, 2, 3 after it 0 %, 15 %, 100 %): the intact node just
+before a garbage run is delivered only when the garbage begins inside the next node's
+distance bytes (that node's header still follows it; the fallback above). When the
+garbage begins at a node boundary or in a header, the window before the break reads
+the same whether its distance bytes were sent or are garbage that began right after
+its header, which happens in 2 runs of 5: delivering it would deliver those garbage
+distances. After a resync the first ``RESYNC_BOUNDARY_NODES`` nodes only mark the
+boundary; with one boundary node, a run that ends 1-2 bytes into a node leaves a head
+with a garbage flag byte that passes often (measured: 3.3e-4 invented samples per
+random run instead of 6.7e-5, for one more node delivered after each run).
 
 Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
 Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
