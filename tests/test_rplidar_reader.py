@@ -27,22 +27,25 @@ def collect(reader, count, timeout_s=10.0):
 
 
 def truth_errors(emulator, scan, by_report=True):
-    """For each decoded sample, the emulated sample it came from, sent within the 50 ms
-    before it arrived: the one with the same reported (angle q6, distance q2), or with the
-    nearest true direction (express scans, whose angles are interpolated). Returns the
-    angle and range errors against the truth."""
+    """For each decoded sample, the emulated sample it came from, sent within the 0.5 s
+    before it arrived (a loaded machine delays arrivals; the audit's window): the one with
+    the same reported (angle q6, distance q2), or, among those with its distance, the one
+    with the nearest true direction (express scans, whose angles are interpolated). Returns
+    the angle and range errors against the truth."""
     log = np.array([row for row in emulator.truth_log if math.isfinite(row[2])])
     angle_err, range_err = [], []
     for a, r, t in zip(scan.angles_rad, scan.ranges_m, scan.sample_times_s, strict=True):
-        window = log[(log[:, 0] <= t + 1e-3) & (log[:, 0] >= t - 0.05)]
+        window = log[(log[:, 0] <= t + 1e-3) & (log[:, 0] >= t - 0.5)]
+        q2 = round(r * 4000)
         if by_report:
             q6 = round((-math.degrees(a) % 360.0) * 64) % (360 * 64)
-            q2 = round(r * 4000)
             hits = np.nonzero((window[:, 3] == q6) & (window[:, 4] == q2))[0]
             assert len(hits) >= 1, f"decoded sample ({a}, {r}) was never sent"
             k = int(hits[-1])
         else:
-            k = int(np.argmin(np.abs(np.angle(np.exp(1j * (window[:, 1] - a))))))
+            hits = np.nonzero((window[:, 4].astype(int) & 0xFFFC) == q2)[0]
+            assert len(hits) >= 1, f"decoded sample ({a}, {r}): no sample of that distance was sent"
+            k = int(hits[np.argmin(np.abs(np.angle(np.exp(1j * (window[hits, 1] - a)))))])
         angle_err.append(float(np.angle(np.exp(1j * (a - window[k, 1])))))
         range_err.append(r - window[k, 2])
     return np.array(angle_err), np.array(range_err)
