@@ -1,4 +1,4 @@
-"""Scan byte streams -> measurements, with resynchronisation that never invents a sample.
+"""Scan byte streams -> measurements; resynchronisation delivers only what the protocol can tell is sent.
 
 Pure: bytes in, samples out, no clock and no I/O. Each sample carries its stream
 position (bytes since the scan's response descriptor) so the reader can stamp it.
@@ -19,11 +19,50 @@ delivered only when both of its ends are confirmed:
 "Continuous" is what a spinning head produces: the angle steps by
 ``-MAX_ANGLE_BACK_DEG .. MAX_ANGLE_STEP_DEG`` from one node to the next, and a
 node with the start flag lies within ``START_FLAG_WINDOW_DEG`` of 0 deg and follows
-one without it. About one
-node before a garbage run and two after it are the price: their far ends cannot be
-told from garbage. What remains: a run of exactly 5 bytes that lands inside the chain
-and happens to read as a node continuous with both neighbours (measured: 1.1e-4
-invented samples per random run of 1-40 bytes, ``benchmarks/bench_rplidar_garbage.py``).
+one without it. A new run must also continue the angle sequence of the last node
+delivered: with g bytes between them, at most g // 5 sent nodes were lost, so its
+head lies at most (g // 5 + 1) steps ahead of it, and not behind it by more than
+one step's jitter (replayed bytes of earlier nodes are not a new run).
+
+What this guarantees, and what it cannot. Call a 5-byte window *forged* if its three
+header bytes (flags and angle) are not those of a sent node at that node's own place
+on the wire: garbage, or sent bytes off their place (shifted or replayed). Take a
+stream of sent nodes with garbage inserted anywhere. A delivered sample X that was
+never sent is either forged itself, or has a sent node's header with garbage for its
+distance bytes, and then the window right after it starts inside the garbage and is
+forged. Both lie in X's confirmation chain, so an invented sample needs **one forged
+window that passes both check bits and the angle range and continues the angle
+sequence from the window before it and into the window after it**; the exceptions
+are a forged first node right after the descriptor (into the window after it only)
+and the fallback above (the forged window after X continues from X only, and X's
+range is within ``TAIL_RANGE_STEP_M`` of the node before X). After a resync the
+boundary nodes are what gives a forged head a window before it. No rule over the
+bytes can do better than one window: 5 bytes that pass the checks and lie between
+the angles of their neighbours are, byte for byte, a node a device sends (an extra
+node could be told from the step between nodes only if the angle jitter were below a
+quarter of that step; the emulated A1 steps 1 deg with +-1 deg of bearing noise), so
+rejecting them rejects real nodes; an adversary, or a replay of the last node, forges
+such a window at will. Zero invented samples is therefore not
+provable for an arbitrary stream. For uniformly random garbage bytes a forged window
+passes with probability at most 1/4 x (9 deg / 512 deg) = 4.4e-3. Only a run of exactly
+5 bytes needs just one: a run of 5k bytes needs k forged windows in a row, and any other
+length moves the grid, so the chain breaks and the new run's boundary nodes and first
+node must all be forged (``benchmarks/bench_rplidar_garbage.py --decoder-events``, 3 x
+100 000 runs each: 6e-5 to 9e-5 invented samples per random run of 1-40 bytes, 3.3e-3 to
+3.6e-3 per run of exactly 5, 1e-5 to 3e-5 per run of 10, 1.7e-3 to 2.2e-3 per replay of
+recently sent bytes).
+
+What it costs (same benchmark: of the intact nodes 3, 2, 1 before a run 100 %, 98.6 %,
+39.6 % are delivered, of those 1, 2, 3 after it 0 %, 15 %, 100 %): the intact node just
+before a garbage run is delivered only when the garbage begins inside the next node's
+distance bytes (that node's header still follows it; the fallback above). When the
+garbage begins at a node boundary or in a header, the window before the break reads
+the same whether its distance bytes were sent or are garbage that began right after
+its header, which happens in 2 runs of 5: delivering it would deliver those garbage
+distances. After a resync the first ``RESYNC_BOUNDARY_NODES`` nodes only mark the
+boundary; with one boundary node, a run that ends 1-2 bytes into a node leaves a head
+with a garbage flag byte that passes often (measured: 3.3e-4 invented samples per
+random run instead of 6.7e-5, for one more node delivered after each run).
 
 Express scans (84-byte capsules) have 16 bits of sync and checksum; as in
 Slamtec's SDK a capsule's 32 samples are decoded with the next capsule's start
@@ -100,6 +139,18 @@ def _continuous(before: tuple[bool, int], after: tuple[bool, int]) -> bool:
     return not before[0] and min(after[1], p.FULL_TURN_Q6 - after[1]) <= _START_Q6
 
 
+def _continues_across_gap(before: tuple[bool, int], after: tuple[bool, int], gap_bytes: int) -> bool:
+    """Whether ``after`` can be a sent node that followed the sent node ``before`` with
+    ``gap_bytes`` on the wire between them. The gap holds at most ``gap_bytes // 5`` sent nodes,
+    so the head turned by at most that many steps plus one, each at most ``MAX_ANGLE_STEP_DEG``;
+    and it never turned back by more than one step's jitter (``MAX_ANGLE_BACK_DEG``)."""
+    ahead_q6 = (gap_bytes // p.ScanNode.SIZE + 1) * _STEP_Q6
+    if ahead_q6 + _BACK_Q6 >= p.FULL_TURN_Q6:
+        return True
+    forward = (after[1] - before[1]) % p.FULL_TURN_Q6
+    return forward <= ahead_q6 or forward >= p.FULL_TURN_Q6 - _BACK_Q6
+
+
 class StandardScanStream:
     """Standard-scan nodes from a byte stream that starts right after the SCAN descriptor."""
 
@@ -161,6 +212,13 @@ class StandardScanStream:
                     break
                 if not self._chain(buf, i, RESYNC_CONFIRM_NODES, None):
                     i += 1
+                    continue
+                if (
+                    not aligned
+                    and self._last is not None
+                    and not _continues_across_gap(self._last, _node_fields(buf, i), self._base + i - self._next)
+                ):
+                    i += 1  # a run that does not continue the angle sequence: replayed or garbage
                     continue
                 if not aligned:
                     # A new run: its first node's start is not confirmed (it may begin with
