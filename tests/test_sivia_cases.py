@@ -2,8 +2,10 @@
 
 import json
 
+import numpy as np
+
 from hilloc.cli import main
-from hilloc.intervals.cases import HEADING_PERIOD, case
+from hilloc.intervals.cases import HEADING_PERIOD, case, omne
 
 
 def test_case_1_one_small_set_around_the_truth():
@@ -37,6 +39,27 @@ def test_case_3_empty_below_the_outlier_count_and_holding_the_truth_at_it():
     assert problem.solve(q=5).is_empty
     at_six = problem.solve(q=6)
     assert at_six.contains(problem.truth)
+
+
+def _sorted_boxes(lo, hi):
+    order = np.lexsort(np.c_[lo, hi].T)
+    return lo[order], hi[order]
+
+
+def test_omne_from_the_previous_leaves_gives_the_sets_of_searches_from_scratch():
+    """Outer (and inner) sets box for box; the later searches test fewer boxes."""
+    for number, eps, q_max in ((3, 0.2, 6), (1, 0.3, 2)):
+        problem = case(number)
+        chained = list(omne(problem, eps, q_max, stop_when_nonempty=False))
+        for q, paving in chained:
+            scratch = problem.solve(q, eps)
+            for kind in ("outer", "inner"):
+                got = _sorted_boxes(getattr(paving, f"{kind}_lo"), getattr(paving, f"{kind}_hi"))
+                want = _sorted_boxes(getattr(scratch, f"{kind}_lo"), getattr(scratch, f"{kind}_hi"))
+                assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True)), (number, q, kind)
+            if q > 0:
+                assert paving.tested_boxes < scratch.tested_boxes
+        assert any(len(p.outer_lo) for _, p in chained)
 
 
 def test_cli_writes_exactly_the_issues_json_keys(tmp_path, capsys):

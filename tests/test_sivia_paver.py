@@ -5,6 +5,7 @@ from fractions import Fraction
 
 import mpmath
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -54,6 +55,32 @@ def test_masks_change_the_work_not_the_result():
     plain = pave(np.array([-2.0, -2.0]), np.array([2.0, 2.0]), test, eps=0.05, masked=False)
     assert np.array_equal(masked.outer_lo, plain.outer_lo) and np.array_equal(masked.outer_hi, plain.outer_hi)
     assert masked.evaluations["disk"] < plain.evaluations["disk"]
+
+
+def test_a_search_from_the_previous_leaves_finds_the_sets_of_a_search_from_scratch():
+    """OMNE's chain (docs/sivia.md): the q search's leaves tile the domain and seed the q + 1 search."""
+    family = InDisk([0.5, 0.8, 1.0, 1.2, 1.5])
+    lo0, hi0 = np.array([-2.0, -2.0]), np.array([2.0, 2.0])
+    leaves = None
+    for q in range(4):
+        test = all_of(family) if q == 0 else qrelaxed(family, q)
+        chained = pave(lo0, hi0, test, 0.05, seeds=leaves, keep_leaves=True)
+        scratch = pave(lo0, hi0, test, 0.05)
+        for kind in ("outer", "inner"):
+            for side in ("lo", "hi"):
+                assert np.array_equal(getattr(chained, f"{kind}_{side}"), getattr(scratch, f"{kind}_{side}"))
+        assert len(chained.inner_lo) > 0
+        if q > 0:
+            assert chained.evaluations["disk"] < scratch.evaluations["disk"]
+        leaves = chained.leaves
+        # The leaves tile the domain: binary bisections of [-2, 2]^2, so the float sum is exact.
+        assert np.prod(leaves.hi - leaves.lo, axis=1).sum() == 16.0
+
+
+def test_seeds_need_the_tests_mask_layout():
+    first = pave(np.array([-2.0, -2.0]), np.array([2.0, 2.0]), all_of(InDisk([1.0])), 0.5, keep_leaves=True)
+    with pytest.raises(ValueError, match="masks of width 1"):
+        pave(np.array([-2.0, -2.0]), np.array([2.0, 2.0]), qrelaxed(InDisk([1.0, 2.0]), 1), 0.5, seeds=first.leaves)
 
 
 def test_merge_joins_exact_siblings_only():

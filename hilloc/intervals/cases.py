@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -85,14 +86,19 @@ class Problem:
     use_in_room: bool
     outliers: int
 
+    @cached_property
+    def leaves(self) -> tuple[DataAssociation, LegIn, InRoom]:
+        """The elementary tests, built once, so that every q's test has the same mask layout."""
+        return (DataAssociation(self.room, self.ring, self.ranges), LegIn(self.room, self.ring, self.ranges),
+                InRoom(self.room))  # fmt: skip
+
     def test(self, q: int = 0, in_room: bool | None = None, leg_in: bool = True) -> InclusionTest:
         """t_ideal (eq. 21) for q = 0, t_outliers (eq. 22) for q > 0; parts can be switched off (Table 4)."""
-        dat: InclusionTest = DataAssociation(self.room, self.ring, self.ranges)
-        if leg_in:
-            dat = strengthen(dat, LegIn(self.room, self.ring, self.ranges))
+        dat_leaf, leg_leaf, room_leaf = self.leaves
+        dat: InclusionTest = strengthen(dat_leaf, leg_leaf) if leg_in else dat_leaf
         combined = all_of(dat) if q == 0 else qrelaxed(dat, q)
         use_room = self.use_in_room if in_room is None else in_room
-        return InRoom(self.room) & combined if use_room else combined
+        return room_leaf & combined if use_room else combined
 
     def solve(self, q: int = 0, eps: float = EPS, masked: bool = True, in_room: bool | None = None,
               leg_in: bool = True) -> Paving:  # fmt: skip
@@ -130,11 +136,20 @@ def case(number: int) -> Problem:
     raise ValueError(f"case must be 1, 2 or 3, got {number}")
 
 
-def omne(problem: Problem, eps: float = EPS, q_max: int | None = None) -> Iterator[tuple[int, Paving]]:
-    """OMNE's policy (Sec. 4.3): q = 0, 1, ... until the set is nonempty (or q_max is reached)."""
+def omne(problem: Problem, eps: float = EPS, q_max: int | None = None, reuse: bool = True,
+         stop_when_nonempty: bool = True) -> Iterator[tuple[int, Paving]]:  # fmt: skip
+    """OMNE's policy (Sec. 4.3): q = 0, 1, ... until the set is nonempty (or q_max is reached).
+
+    With ``reuse`` the q + 1 search starts from the leaves of the q search (``pave``'s seeds):
+    the same outer set as a search from scratch (docs/sivia.md), without testing again what the
+    q search decided.
+    """
     q_max = problem.ring.size - 1 if q_max is None else q_max
+    leaves = None
     for q in range(q_max + 1):
-        paving = problem.solve(q, eps)
+        paving = pave(DOMAIN_LO, DOMAIN_HI, problem.test(q), eps, bisect_scale=BISECT_SCALE, seeds=leaves,
+                      keep_leaves=reuse and q < q_max)  # fmt: skip
         yield q, paving
-        if not paving.is_empty:
+        if stop_when_nonempty and not paving.is_empty:
             return
+        leaves = paving.leaves

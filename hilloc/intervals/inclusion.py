@@ -20,10 +20,15 @@ from hilloc.intervals import boolean as b
 
 
 class Context:
-    """One batch of boxes being tested, with its mask rows (one column per leaf component)."""
+    """One batch of boxes being tested, with its mask rows (one column per leaf component).
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, mask: np.ndarray, offsets: dict[int, int]) -> None:
-        self.lo, self.hi, self.mask, self.offsets = lo, hi, mask, offsets
+    With ``mask_only`` no leaf is evaluated: each reads its mask (UNKNOWN where undecided), which
+    is still an inclusion test (a component's value replaced by [0, 1] only widens the result).
+    """
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, mask: np.ndarray, offsets: dict[int, int],
+                 mask_only: bool = False) -> None:  # fmt: skip
+        self.lo, self.hi, self.mask, self.offsets, self.mask_only = lo, hi, mask, offsets, mask_only
         self.evaluations: dict[str, int] = {}
 
     def block(self, leaf: Leaf) -> np.ndarray:
@@ -84,6 +89,8 @@ class Leaf(InclusionTest):
 
     def evaluate_in(self, ctx: Context, want: np.ndarray) -> np.ndarray:
         block = ctx.block(self)
+        if ctx.mask_only:
+            return block
         rows, cols = np.nonzero(want & (block == b.UNKNOWN))
         if len(rows):
             block[rows, cols] = self.evaluate(ctx.lo, ctx.hi, rows, cols)

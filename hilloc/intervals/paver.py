@@ -10,6 +10,12 @@ it removes only points that fail the test).
 Result: the inner boxes (the test is 1 on all of them) and the boundary boxes (undecided and
 narrower than eps); their union is the outer approximation S^ of Table 2, which contains every
 configuration that passes the test.
+
+A search can go on from another one's leaves (``keep_leaves`` / ``seeds``): the stored and the
+rejected boxes of a search without contractor cover its domain, and their masks hold the values
+of elementary tests, which do not depend on how the tests are combined. OMNE's q + 1 search
+(``cases.omne``) starts from the q search's leaves, so a box is never tested twice for a
+component it has decided (proof in docs/sivia.md, "OMNE from the previous q's leaves").
 """
 
 from __future__ import annotations
@@ -26,6 +32,16 @@ _MAX_DEPTH = 62
 
 
 @dataclass(frozen=True)
+class Leaves:
+    """Boxes (n, d) with their mask rows (n, width) and heap ids (n,): a search's leaves, or its seeds."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    mask: np.ndarray
+    ids: np.ndarray
+
+
+@dataclass(frozen=True)
 class Paving:
     """Outer and inner approximations of S = {p in [p0] | t(p) = 1} as lists of boxes (n, d)."""
 
@@ -35,6 +51,7 @@ class Paving:
     inner_hi: np.ndarray
     evaluations: dict[str, int] = field(default_factory=dict)
     tested_boxes: int = 0
+    leaves: Leaves | None = None  # with keep_leaves: every stored and rejected box, before the merge
 
     @property
     def is_empty(self) -> bool:
@@ -77,6 +94,8 @@ def pave(
     merge: bool = True,
     chunk: int = 16384,
     bisect_scale: np.ndarray | None = None,
+    seeds: Leaves | None = None,
+    keep_leaves: bool = False,
 ) -> Paving:
     """MASKSIVIA (Table 3) over the box [domain_lo, domain_hi] to precision ``eps``.
 
@@ -84,20 +103,43 @@ def pave(
     (plain SIVIA, for Table 4's comparison). Boxes narrower than eps in every dimension are not
     bisected further (CLASSIFY's w([p]) < eps). A box is bisected across its widest dimension,
     widths multiplied by ``bisect_scale`` if given (e.g. to weigh radians against metres).
+
+    ``seeds``: start from these boxes (which must cover the domain) and their masks instead of
+    the domain; the masks must come from a test with the same leaves (``mask_layout``). Each seed
+    is first classified from its mask alone (no evaluation): 0 drops it, 1 stores it as inner.
+    ``keep_leaves``: return every stored and rejected box with its mask (``Paving.leaves``), the
+    seeds of a later search; not with a contractor (what it removes is no leaf).
     """
     if test.width != 1:
         raise ValueError(f"pave needs a test of width 1, got {test.width}: reduce it with all_of or qrelaxed")
     if not eps > 0:
         raise ValueError(f"eps must be positive, got {eps}")
+    if keep_leaves and contractor is not None:
+        raise ValueError("keep_leaves needs a search without contractor (contracted parts are no leaves)")
     lo0 = np.asarray(domain_lo, dtype=float)[None, :]
     hi0 = np.asarray(domain_hi, dtype=float)[None, :]
     offsets, width = test.mask_layout()
-    stack = [(lo0, hi0, np.full((1, width), b.UNKNOWN), np.ones(1, dtype=np.int64))]
     stored: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    kept: list[Leaves] = []
+    if seeds is None:
+        stack = [(lo0, hi0, np.full((1, width), b.UNKNOWN), np.ones(1, dtype=np.int64))]
+    else:
+        if seeds.mask.shape[1] != width:
+            raise ValueError(f"seeds carry masks of width {seeds.mask.shape[1]}, the test's is {width}")
+        ctx = Context(seeds.lo, seeds.hi, seeds.mask.copy(), offsets, mask_only=True)
+        value = test.evaluate_in(ctx, np.ones((len(seeds.lo), 1), dtype=bool))[:, 0]
+        true, false, rest = value == b.TRUE, value == b.FALSE, value == b.UNKNOWN
+        stored.append((seeds.lo[true], seeds.hi[true], seeds.ids[true], np.ones(np.count_nonzero(true), bool)))
+        if keep_leaves:
+            kept += [Leaves(seeds.lo[true], seeds.hi[true], ctx.mask[true], seeds.ids[true]),
+                     Leaves(seeds.lo[false], seeds.hi[false], ctx.mask[false], seeds.ids[false])]  # fmt: skip
+        stack = [(seeds.lo[rest], seeds.hi[rest], ctx.mask[rest], seeds.ids[rest])]
     evaluations: dict[str, int] = {}
     tested = 0
     while stack:
         lo, hi, mask, ids = stack.pop()
+        if not len(lo):
+            continue
         if len(lo) > chunk:
             stack.append((lo[chunk:], hi[chunk:], mask[chunk:], ids[chunk:]))
             lo, hi, mask, ids = lo[:chunk], hi[:chunk], mask[:chunk], ids[:chunk]
@@ -118,6 +160,9 @@ def pave(
         keep = (value == b.TRUE) | ((value == b.UNKNOWN) & small)
         if np.any(keep):
             stored.append((lo[keep], hi[keep], ids[keep], value[keep] == b.TRUE))
+        if keep_leaves:
+            leaf = keep | (value == b.FALSE)
+            kept.append(Leaves(lo[leaf], hi[leaf], mask[leaf], ids[leaf]))
         split = (value == b.UNKNOWN) & ~small
         if np.any(split):
             if np.any(ids[split] >= 1 << _MAX_DEPTH):
@@ -136,7 +181,12 @@ def pave(
     if merge:
         outer = merge_siblings(s_lo, s_hi, s_ids)
         inner = merge_siblings(s_lo[s_inner], s_hi[s_inner], s_ids[s_inner])
-    return Paving(outer[0], outer[1], inner[0], inner[1], evaluations, tested)
+    leaves = None
+    if keep_leaves:
+        empty = Leaves(np.empty((0, d)), np.empty((0, d)), np.empty((0, width), np.uint8), np.empty(0, np.int64))
+        parts = kept or [empty]
+        leaves = Leaves(*(np.concatenate(p) for p in zip(*((x.lo, x.hi, x.mask, x.ids) for x in parts), strict=True)))
+    return Paving(outer[0], outer[1], inner[0], inner[1], evaluations, tested, leaves)
 
 
 def merge_siblings(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
-from hilloc.intervals.cases import EPS, HEADING_PERIOD, Problem, case
+from hilloc.intervals.cases import EPS, HEADING_PERIOD, Problem, case, omne
 from hilloc.intervals.paver import Paving
 
 
@@ -36,10 +37,15 @@ class CaseResult:
         }  # fmt: skip
 
 
-def timed_solve(problem: Problem, q: int, eps: float) -> tuple[Paving, float]:
+def timed_searches(problem: Problem, qs: list[int], eps: float) -> Iterator[tuple[int, Paving, float]]:
+    """(q, paving, seconds) for one q, or OMNE's chain over ``qs`` = 0, 1, ... (until nonempty)."""
     start = time.perf_counter()
-    paving = problem.solve(q, eps)
-    return paving, time.perf_counter() - start
+    if len(qs) == 1:
+        yield qs[0], problem.solve(qs[0], eps), time.perf_counter() - start
+        return
+    for qi, paving in omne(problem, eps, qs[-1]):
+        yield qi, paving, time.perf_counter() - start
+        start = time.perf_counter()
 
 
 def _hull_text(paving: Paving) -> str:
@@ -66,8 +72,7 @@ def run_case(number: int, eps: float = EPS, q: int | None = None, json_path: str
           f"{'cum. s':>8}  bounding box (outward rounded)", file=out)  # fmt: skip
     qs = [q] if q is not None else ([0] if number != 3 else list(range(problem.ring.size)))
     total = 0.0
-    for qi in qs:
-        paving, seconds = timed_solve(problem, qi, eps)
+    for qi, paving, seconds in timed_searches(problem, qs, eps):
         total += seconds
         comps = paving.components(HEADING_PERIOD)
         inside = paving.contains(problem.truth)
