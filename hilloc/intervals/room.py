@@ -25,6 +25,7 @@ from fractions import Fraction
 import numpy as np
 
 from hilloc.intervals import boolean as b
+from hilloc.intervals import kernels
 from hilloc.intervals.boxes import IntervalArray, down, up
 from hilloc.intervals.inclusion import Leaf
 
@@ -176,7 +177,8 @@ def _offset_points(lo: np.ndarray, hi: np.ndarray, rows: np.ndarray, radius: np.
 
 
 def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArray, half_aperture: np.ndarray,
-                     room: RoomMap, within: np.ndarray | None = None) -> IntervalArray:  # fmt: skip
+                     room: RoomMap, within: np.ndarray | None = None,
+                     compiled: bool = kernels.AVAILABLE) -> IntervalArray:  # fmt: skip
     """Table B.1 with Kearfott's chi, min over the map (eq. 10), for P sensor boxes (arrays (P,)).
 
     ``heading`` encloses theta + theta~_i; the cone edges are heading -+ half_aperture (eq. 3).
@@ -186,10 +188,20 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
     are skipped (they can only raise r_i above ``within``). The result then still contains r_i
     wherever r_i <= within, and lies above ``within`` wherever it misses r_i: exactly what
     dat_i needs with within = the upper bound of [d_i], for the same decisions at less work.
+    ``compiled``: with ``within``, run ``kernels.remoteness_within`` (the same floats, faster).
     """
     u1a = heading - half_aperture
     u2a = heading + half_aperture
     cones = (sx, sy, u1a.cos(), u1a.sin(), u2a.cos(), u2a.sin())
+    if within is not None and compiled:
+        ends = [np.ascontiguousarray(np.broadcast_to(e, np.shape(sx.lo)), dtype=float)
+                for c in cones for e in (c.lo, c.hi)]  # fmt: skip
+        ab = [np.ascontiguousarray(np.reshape(e, -1), dtype=float) for v in (room.ab_x, room.ab_y, room.ab_norm)
+              for e in ((v.lo, v.hi) if isinstance(v, IntervalArray) else (v, v))]  # fmt: skip
+        exact = not isinstance(room.ab_x, IntervalArray)
+        lo, hi = kernels.remoteness_within(*ends, np.ascontiguousarray(within, dtype=float), room.ax, room.ay,
+                                           room.bx, room.by, *ab, exact)  # fmt: skip
+        return IntervalArray(lo, hi)
     seg = (room.ax, room.ay, room.bx, room.by, _row(room.ab_x), _row(room.ab_y), _row(room.ab_norm))
     if within is None:
         col = (slice(None), None)
@@ -283,13 +295,18 @@ def _divide_nonneg(num: IntervalArray, den: IntervalArray) -> IntervalArray:
     return IntervalArray(np.maximum(0.0, down(lo)), up(hi))
 
 
-def in_room_boxes(px: IntervalArray, py: IntervalArray, room: RoomMap) -> np.ndarray:
+def in_room_boxes(px: IntervalArray, py: IntervalArray, room: RoomMap,
+                  compiled: bool = kernels.AVAILABLE) -> np.ndarray:  # fmt: skip
     """Eq. (20): for point boxes [m] (arrays (M,)), 1 if [m] meets no segment and its centre is in
     the interior, 0 if it meets none and its centre is outside, [0, 1] otherwise.
 
     A segment can meet [m] only if their bounding boxes overlap and the segment's line meets [m]
     (the outward-rounded side of the line changes sign over [m]); only those pairs are computed.
+    ``compiled``: run ``kernels.in_room`` (the same values, faster).
     """
+    if compiled:
+        ends = [np.ascontiguousarray(np.broadcast_to(e, px.shape), dtype=float) for e in (px.lo, px.hi, py.lo, py.hi)]
+        return kernels.in_room(*ends, room.ax, room.ay, room.bx, room.by)
     xmin, xmax = np.minimum(room.ax, room.bx), np.maximum(room.ax, room.bx)
     ymin, ymax = np.minimum(room.ay, room.by), np.maximum(room.ay, room.by)
     overlap = ((px.lo[:, None] <= xmax) & (px.hi[:, None] >= xmin)
