@@ -165,6 +165,15 @@ class LidarCalibration:
 
 
 @dataclass(frozen=True)
+class QRelaxedUpdate:
+    """``[qrelaxed_update]``: the tracker trusts all but ``outliers`` of the last ``window_updates``
+    lidar updates (Kieffer et al. 2000's q-relaxed AND over a window; docs/sivia.md)."""
+
+    window_updates: int
+    outliers: int
+
+
+@dataclass(frozen=True)
 class Calibration:
     """What the guarantee rests on: lidar poses with their uncertainty, noise bounds, v_max."""
 
@@ -172,6 +181,7 @@ class Calibration:
     max_speed_mps: float
     lidars: tuple[LidarCalibration, ...]
     provenance: dict[str, Any]
+    qrelaxed_update: QRelaxedUpdate | None = None  # absent: the plain update (every lidar update trusted)
 
     def lidar(self, lidar_id: str) -> LidarCalibration:
         return next(c for c in self.lidars if c.lidar_id == lidar_id)
@@ -325,6 +335,23 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
     return hardware
 
 
+def _qrelaxed_update(root: _Fields) -> QRelaxedUpdate | None:
+    """The optional ``[qrelaxed_update]`` table: integers 0 < outliers < window_updates."""
+    if "qrelaxed_update" not in root.table:
+        root.known.add("qrelaxed_update")
+        return None
+    f = root.table_of("qrelaxed_update")
+    window = f.get("window_updates", expected="an integer >= 2 (the last lidar updates the tracker weighs)")
+    if isinstance(window, bool) or not isinstance(window, int) or window < 2:
+        raise f.fail("window_updates", "an integer >= 2 (the last lidar updates the tracker weighs)", window)
+    expected = f"an integer from 1 to window_updates - 1 = {window - 1} (how many of them may be wrong)"
+    outliers = f.get("outliers", expected=expected)
+    if isinstance(outliers, bool) or not isinstance(outliers, int) or not 0 < outliers < window:
+        raise f.fail("outliers", expected, outliers)
+    f.finish()
+    return QRelaxedUpdate(window, outliers)
+
+
 def load_calibration(path: Path | str, hardware: Hardware | None = None, text: str | None = None) -> Calibration:
     """Read a calibration; with ``hardware``, also check that it covers every lidar."""
     source, data, path = _read(path, text)
@@ -361,6 +388,7 @@ def load_calibration(path: Path | str, hardware: Hardware | None = None, text: s
         max_speed_mps=robot.number("max_speed_mps", "a speed in m/s > 0", low=0, low_open=True),
         lidars=tuple(lidars),
         provenance=dict(provenance),
+        qrelaxed_update=_qrelaxed_update(root),
     )
     robot.finish()
     root.finish()

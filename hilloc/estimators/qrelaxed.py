@@ -10,11 +10,19 @@ or corrupts. The q-relaxed update keeps the points of P in all but at most q of 
 the convex hull (an outer polygon) of that union; subsets larger than m - q give subsets of these
 intersections, so they add nothing. With q = 0 it is the plain update. For the lab's three lidars
 and q = 1 that is three pairwise intersections. Pure functions: the tracker calls them.
+
+The lab folds one lidar's detections per update, so "q of a step's sensors" becomes q of a
+*window*: ``ConstraintWindow`` keeps the constraints of the last k lidar updates, each with its
+time, and the update keeps the points of the (propagated) set that lie in all but at most q of
+them, each grown by how far the marker may have moved since it was measured. Sound as long as at
+most q of any k consecutive updates are wrong (docs/sivia.md, "The q-relaxed update over a window").
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
+from dataclasses import dataclass
 from itertools import combinations
 
 from hilloc.estimators.types import Detection, SensorModel, SensorState
@@ -44,8 +52,9 @@ def sensor_constraint(sensor: SensorState, model: SensorModel, detections: Seque
     """Where a marker seen by this sensor can be: the hull over its detections of L_xy + sector (eq. 13).
 
     The sector of a detection (bearing b, range r) holds the marker's offset from the sensor:
-    directions in L_theta + b +- e_a and distances r +- e_r (an annular sector). Angle-only
-    sensors would give unbounded cones, so a range bound is required.
+    directions in L_theta + b +- e_a and distances r +- e_r (an annular sector), the bounds widened
+    by the detection's ``motion_slack_m`` (``Detection.widened_bounds``). Angle-only sensors would
+    give unbounded cones, so a range bound is required.
     """
     if model.range_bound_m is None:
         raise ValueError("sensor_constraint needs a range-bearing sensor (range_bound_m set)")
@@ -53,9 +62,53 @@ def sensor_constraint(sensor: SensorState, model: SensorModel, detections: Seque
     for det in detections:
         if det.range_m is None:
             raise ValueError("sensor_constraint: a detection has no range")
-        directions = Arc.from_bounds(sensor.heading.lo + det.bearing_rad - model.bearing_bound_rad,
-                                     sensor.heading.hi + det.bearing_rad + model.bearing_bound_rad)  # fmt: skip
-        sector = ConvexPolygon.annular_sector((0.0, 0.0), det.range_m - model.range_bound_m,
-                                              det.range_m + model.range_bound_m, directions, arc_step_rad)  # fmt: skip
+        e_a, e_r = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)
+        heading = sensor.heading
+        directions = Arc.from_bounds(heading.lo + det.bearing_rad - e_a, heading.hi + det.bearing_rad + e_a)
+        sector = ConvexPolygon.annular_sector((0.0, 0.0), det.range_m - e_r, det.range_m + e_r, directions,
+                                              arc_step_rad)  # fmt: skip
         parts.append(sensor.position.minkowski(sector))
     return hull_of(parts)
+
+
+@dataclass(frozen=True)
+class WindowEntry:
+    """One lidar update's constraint on the marker at ``time_s`` (off by at most ``time_bound_s``)."""
+
+    time_s: float
+    time_bound_s: float
+    constraint: ConvexPolygon
+
+
+class ConstraintWindow:
+    """The constraints of the last ``updates`` lidar updates, of which at most ``outliers`` may be wrong.
+
+    A wrong update is one whose assumptions fail (the bar not among its detections, e.g. occluded
+    while a chair leg is seen, or a bound violated). ``relaxed`` is the q-relaxed update of eq.
+    (14)/(22) over the window; ``clear`` forgets the window (after the set emptied: the assumption
+    itself failed, so what the window holds is no evidence any more).
+    """
+
+    def __init__(self, updates: int, outliers: int) -> None:
+        if not (isinstance(updates, int) and isinstance(outliers, int) and 0 < outliers < updates):
+            raise ValueError(f"ConstraintWindow needs integers 0 < outliers < updates, got {outliers}, {updates}")
+        self.updates, self.outliers = updates, outliers
+        self._entries: deque[WindowEntry] = deque(maxlen=updates)
+
+    @property
+    def entries(self) -> tuple[WindowEntry, ...]:
+        return tuple(self._entries)
+
+    def add(self, entry: WindowEntry) -> None:
+        self._entries.append(entry)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def relaxed(self, prior: ConvexPolygon, grown: Sequence[ConvexPolygon]) -> ConvexPolygon:
+        """The points of ``prior`` in all but at most q of ``grown``: the window's constraints, in
+        ``entries`` order, each grown to the prior's time. While the window holds q or fewer
+        updates the prior is returned (each of them may be wrong)."""
+        if len(grown) != len(self._entries):
+            raise ValueError(f"{len(grown)} grown constraints for a window of {len(self._entries)}")
+        return qrelaxed_intersection(prior, grown, self.outliers)

@@ -63,6 +63,7 @@ from hilloc.estimators import (
     StepStatus,
 )
 from hilloc.estimators.global_init import global_marker_set
+from hilloc.estimators.qrelaxed import ConstraintWindow, WindowEntry, sensor_constraint
 from hilloc.frames import LidarScan
 from hilloc.geometry import Arc, ConvexPolygon, Interval, bearing_range, hull_of_arcs
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
@@ -182,6 +183,8 @@ class LabPipeline:
             config=localizer_config,
         )
         self.restart_outliers = restart_outliers
+        relaxed = calibration.qrelaxed_update
+        self.outlier_window = None if relaxed is None else ConstraintWindow(relaxed.window_updates, relaxed.outliers)
         self.sensor_models = tuple(models)
         # The last scan's detections of each lidar, with the oldest detection's time.
         self.last_scans: dict[int, tuple[float, list[Detection]]] = {}
@@ -315,6 +318,8 @@ class LabPipeline:
             for d in detections
         ]}  # fmt: skip
         self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])
+        if self.outlier_window is not None:
+            return self._fold_q_relaxed(lidar_id, detections, measurement, t, time_bound_s, newest)
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t
@@ -332,6 +337,46 @@ class LabPipeline:
             status = self._late_update(measurement, late_by)
         reinitialized = False
         if not status.ok:
+            self.empty_events.append(status)
+            self.localizer.reinitialize([self._restart_set()])
+            self.reinitializations += 1
+            reinitialized = True
+        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
+                          self.localizer.state, newest)  # fmt: skip
+
+    def _fold_q_relaxed(self, lidar_id: str, detections: tuple[BarDetection, ...], measurement: dict,
+                        t: float, time_bound_s: float, newest: float) -> StepResult:  # fmt: skip
+        """``_fold`` with the calibration's ``[qrelaxed_update]`` (docs/sivia.md, "The q-relaxed
+        update over a window"): this update's constraint joins the window of the last k, and the
+        set keeps its points in all but q of the window's constraints, each grown by v_max times
+        its age and clock bound. A late update needs no going back (the growth is symmetric in time)."""
+        late_by = 0.0
+        if self.time_s is None:
+            self.time_s = t
+        elif t >= self.time_s:
+            self.localizer.predict(_elapsed_at_most(t, self.time_s))
+            self.time_s = t
+        else:
+            late_by = _elapsed_at_most(self.time_s, t)
+            if late_by > self.max_lag_s:
+                self.too_late += 1
+                return StepResult(self.steps, lidar_id, self.time_s, detections,
+                                  StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
+            self.late_updates += 1
+        ((index, dets),) = measurement.items()
+        state, window = self.localizer.state, self.outlier_window
+        constraint = sensor_constraint(state.sensors[index], self.sensor_models[index], dets)
+        window.add(WindowEntry(t, time_bound_s, constraint))
+        grown = [self.localizer.motion.propagate((e.constraint,), state.heading,
+                                                 _plus(_elapsed_at_most(self.time_s, e.time_s), e.time_bound_s))[0][0]
+                 for e in window.entries]  # fmt: skip
+        status = self.localizer.intersect_markers(
+            [window.relaxed(state.markers[0], grown)],
+            f"all but {window.outliers} of the last {len(grown)} lidar updates (q-relaxed update)",
+        )
+        reinitialized = False
+        if not status.ok:
+            window.clear()
             self.empty_events.append(status)
             self.localizer.reinitialize([self._restart_set()])
             self.reinitializations += 1

@@ -1,0 +1,130 @@
+"""The q-relaxed update over the last lidar updates (calibration ``[qrelaxed_update]``): one lidar
+fooled (the bar occluded while a chair leg is seen) neither empties the set nor loses the truth."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hilloc.config import ConfigError, QRelaxedUpdate, load_calibration, load_hardware
+from hilloc.estimators.qrelaxed import ConstraintWindow, WindowEntry
+from hilloc.geometry import ConvexPolygon
+from hilloc.live.pipeline import LabPipeline
+from hilloc.simulation import lab
+from hilloc.simulation.scans import simulate_scan
+from hilloc.simulation.scene import Scene, chair_leg
+from hilloc.simulation.world import Pose2D
+
+from exact_oracle import contains
+
+E_A, E_R = math.radians(1.0), 0.02
+BEARING_BOUND, RANGE_BOUND = math.radians(4.0), 0.05  # as tests/test_pipeline.py: noise plus the bar's radius
+PERIOD_S = 1 / 5.5
+
+
+@pytest.fixture(scope="module")
+def lab_files():
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
+    return hardware, replace(calibration, lidars=bounds)
+
+
+#: Where lidar 3's chair leg stands from the bar: far (the plain update empties the set) and near
+#: (the plain update keeps a set without the truth).
+LEG_OFFSETS = {"far": (0.3, -0.25), "near": (0.1, -0.05)}
+
+
+def fooled_scans(revolutions, rng, scene, leg_offset, fooled=2, fooled_from=12, fooled_until=30):
+    """Scans of the three lidars in the order they complete; lidar ``fooled`` sees, between those
+    revolutions, a chair leg at ``leg_offset`` from the bar while the bar is hidden from it."""
+    hidden = replace(scene, robot=lambda t: Pose2D(100.0, 100.0, 0.0))
+    offsets = (0.0, 0.061, 0.122)
+    plan = sorted((k * PERIOD_S + offsets[i] + PERIOD_S, i, k) for k in range(revolutions) for i in range(3))
+    for _, i, k in plan:
+        t0 = k * PERIOD_S + offsets[i]
+        seen = scene
+        if i == fooled and fooled_from <= k < fooled_until:
+            bx, by = scene.bar_centre(t0)
+            seen = replace(hidden, clutter=(chair_leg((bx + leg_offset[0], by + leg_offset[1])),))
+        scan, _ = simulate_scan(seen, f"lidar{i + 1}", lab.LIDAR_POSES[i], t0, rng, E_A, E_R)
+        yield scan, i == fooled and fooled_from <= k < fooled_until
+
+
+def run(hardware, calibration, leg_offset, seed=0, revolutions=40):
+    scene = Scene()
+    pipeline = LabPipeline(hardware, calibration)
+    steps = []
+    for scan, fooled in fooled_scans(revolutions, np.random.default_rng(seed), scene, leg_offset):
+        result = pipeline.process(scan)
+        if result is not None:
+            steps.append((result, fooled, contains(result.state.markers[0], scene.bar_centre(result.time_s))))
+    return pipeline, steps
+
+
+def test_one_fooled_lidar_empties_or_misleads_the_plain_update(lab_files):
+    """The scenario bites: the plain update empties the set (leg far) or loses the truth (leg near)."""
+    hardware, calibration = lab_files
+    pipeline, steps = run(hardware, calibration, LEG_OFFSETS["far"])
+    assert pipeline.reinitializations >= 10
+    pipeline, steps = run(hardware, calibration, LEG_OFFSETS["near"])
+    assert sum(not inside for *_, inside in steps) >= 10
+
+
+@pytest.mark.parametrize("leg", sorted(LEG_OFFSETS))
+def test_the_q_relaxed_window_keeps_the_truth_at_every_step(lab_files, leg):
+    hardware, calibration = lab_files
+    relaxed = replace(calibration, qrelaxed_update=QRelaxedUpdate(window_updates=3, outliers=1))
+    pipeline, steps = run(hardware, relaxed, LEG_OFFSETS[leg])
+    assert sum(fooled for _, fooled, _ in steps) >= 10
+    assert pipeline.reinitializations == 0 and not pipeline.empty_events
+    assert all(inside for *_, inside in steps)
+    # and it still localizes: a set far smaller than the field once the window is full
+    areas = [r.state.markers[0].area for r, _, _ in steps[6:]]
+    assert np.median(areas) < 0.02 * pipeline.field.area
+
+
+def test_a_window_with_q_or_fewer_updates_keeps_the_prior():
+    window = ConstraintWindow(3, 1)
+    prior = ConvexPolygon.box(0, 0, 1, 1)
+    far = ConvexPolygon.box(5, 5, 6, 6)
+    window.add(WindowEntry(0.0, 0.0, far))
+    assert window.relaxed(prior, [far]).area == prior.area
+    window.add(WindowEntry(0.1, 0.0, far))
+    assert window.relaxed(prior, [far, far]).is_empty
+    for _ in range(3):
+        window.add(WindowEntry(0.2, 0.0, prior))
+    assert len(window.entries) == 3 and all(e.constraint is prior for e in window.entries)
+    with pytest.raises(ValueError, match="0 < outliers < updates"):
+        ConstraintWindow(2, 2)
+
+
+CALIBRATION_HEAD = """
+[robot]
+max_speed_mps = 0.1
+[[lidars]]
+id = "lidar1"
+x_m = 0
+y_m = 0
+heading_deg = 0
+position_uncertainty_m = 0.01
+heading_uncertainty_deg = 0.5
+bearing_bound_deg = 4
+range_bound_m = 0.05
+"""
+
+
+def test_the_calibration_key_is_read_and_checked():
+    assert load_calibration("c.toml", text=CALIBRATION_HEAD).qrelaxed_update is None
+    text = CALIBRATION_HEAD + "[qrelaxed_update]\nwindow_updates = 3\noutliers = 1\n"
+    assert load_calibration("c.toml", text=text).qrelaxed_update == QRelaxedUpdate(3, 1)
+    bad = {
+        "window_updates = 3\noutliers = 1\nwindow = 4\n": "c.toml: qrelaxed_update.window: unknown key",
+        "window_updates = 3\noutliers = 3\n": "c.toml: qrelaxed_update.outliers: expected an integer from 1 to",
+        "window_updates = 1.5\noutliers = 1\n": "c.toml: qrelaxed_update.window_updates: expected an integer >= 2",
+        "outliers = 1\n": "c.toml: qrelaxed_update.window_updates: missing",
+    }
+    for body, message in bad.items():
+        with pytest.raises(ConfigError, match=message):
+            load_calibration("c.toml", text=CALIBRATION_HEAD + "[qrelaxed_update]\n" + body)
