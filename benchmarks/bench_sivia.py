@@ -1,36 +1,50 @@
-"""Kieffer et al. 2000 with hilloc's batch masked SIVIA, and hilloc's paver against codac's (run by hand).
+"""Kieffer et al. 2000 with hilloc's batch masked SIVIA, against an older revision and codac (run by hand).
 
     pip install -e '.[bench]'        # codac 2.1, for the side-by-side part (skipped when absent)
-    python benchmarks/bench_sivia.py [--repeats N] [--q-max Q] [--quick]
+    python benchmarks/bench_sivia.py [--repeats N] [--q-max Q] [--baseline REV] [--quick]
 
 Prints, in one run:
+- the speed targets against revision REV (default ad65fd6, before this session's speed work),
+  both imported into this process (REV's ``hilloc`` from ``git archive``, renamed), runs
+  interleaved: case 1 (t_ideal, masks) and case 3 cumulated over q = 0..Q (REV: one search per
+  q; this tree: OMNE's chain from the previous q's leaves), median, p99 and ratio;
 - case 1 (Table 4): time of each combination of tests, with and without masks;
 - case 2: time and connected components;
 - case 3 (Table 5): per q, boxes, volume, bounding box, time and cumulated time;
-- the lab tracker: the q-relaxed polygon update against the plain one (time, area, containment,
-  with and without a lidar fooled by a chair leg) and the global restart's time and area;
 - the landmark problem (pose in [-12, 12]^2 x [0, 2 pi] from 6 landmarks seen in the robot frame
   to +-0.05 m, eps = 0.04, q = 0, and q = 2 with 2 gross outliers): hilloc's paver (test +
   forward-backward contractor) and codac's ``pave`` with ``SepInverse`` separators (``&`` / ``SepQInter``),
-  boxes, truth inside, median and p99 time, and the time ratio hilloc / codac.
-Times are wall-clock medians over ``--repeats`` runs in this process (the machine is shared: see
-the process-CPU column too).
+  boxes, truth inside, median and p99 time, and the time ratio hilloc / codac;
+- the lab tracker on simulated scans with one lidar fooled (``hilloc.simulation.fooled``): the
+  plain update against the q-relaxed one over the last 3 lidar updates (q = 1), time per fold,
+  set area, containment, empty sets; and one-step figures of the q-relaxed polygon update and of
+  the global restart.
+Times are wall-clock over ``--repeats`` runs in this process, after one warm-up run (numba's
+compiled kernels load then); with 5 repeats a p99 is about the slowest run.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import io
+import re
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from hilloc.intervals.cases import EPS, HEADING_PERIOD, case
+from hilloc.intervals.cases import EPS, HEADING_PERIOD, case, omne
 from hilloc.intervals.landmarks import DOMAIN_HI, DOMAIN_LO, landmark_problem
 from hilloc.intervals.paver import pave
 
 
 def timed(fn, repeats: int):
-    walls, cpus, result = [], [], None
+    walls, cpus, result = [], [], fn()  # the warm-up run
     for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
         result = fn()
@@ -59,20 +73,87 @@ def case_2(repeats: int) -> None:
           f"median {med:.3f} s (p99 {p99:.3f}, cpu {cpu:.3f})")  # fmt: skip
 
 
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE_PACKAGE = "hilloc_baseline"
+
+
+def import_baseline(rev: str):
+    """Revision ``rev``'s ``hilloc.intervals.cases``, imported as ``hilloc_baseline`` (None without git)."""
+    try:
+        archive = subprocess.run(["git", "archive", rev, "hilloc"], cwd=ROOT, capture_output=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as e:
+        print(f"(no baseline: git archive {rev} failed: {e})")
+        return None
+    tmp = Path(tempfile.mkdtemp(prefix="hilloc-baseline-"))
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(tmp, filter="data")
+    (tmp / "hilloc").rename(tmp / BASELINE_PACKAGE)
+    for path in (tmp / BASELINE_PACKAGE).rglob("*.py"):
+        path.write_text(re.sub(r"\b(from|import) hilloc\b", rf"\1 {BASELINE_PACKAGE}", path.read_text()))
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module(f"{BASELINE_PACKAGE}.intervals.cases")
+
+
+def _stats(times: list[float]) -> tuple[float, float]:
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def against_baseline(rev: str, repeats: int, q_max: int) -> None:
+    """The issue's speed targets: case 1 <= 0.2 s, case 3 cumulated to q = 6 <= 5 s."""
+    old = import_baseline(rev)
+    if old is None:
+        return
+    new_1, old_1 = case(1), old.case(1)
+    new_3, old_3 = case(3), old.case(3)
+
+    def new_case_3():
+        return [paving for _, paving in omne(new_3, EPS, q_max)]
+
+    def old_case_3():
+        return [old_3.solve(q) for q in range(q_max + 1)]
+
+    rows = (("case 1, t_ideal, masks", new_1.solve, old_1.solve, 0.2),
+            (f"case 3, q = 0..{q_max} cumulated", new_case_3, old_case_3, 5.0))  # fmt: skip
+    print(f"Against {rev} (same process, runs interleaved, {repeats} each after a warm-up)")
+    print(f"{'problem':<28} {'rev median s':>12} {'rev p99 s':>9} {'this median s':>13} {'this p99 s':>10} "
+          f"{'ratio':>6} {'cpu ratio':>9} {'target s':>8}  same result")  # fmt: skip
+    for name, new_fn, old_fn, target in rows:
+        new_out, old_out = new_fn(), old_fn()  # warm-up (compiles or loads the kernels)
+        new_t, old_t, new_c, old_c = [], [], [], []
+        for _ in range(repeats):
+            for fn, sink, cpu in ((old_fn, old_t, old_c), (new_fn, new_t, new_c)):
+                t0, c0 = time.perf_counter(), time.process_time()
+                fn()
+                sink.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
+        new_p, old_p = (x if isinstance(x, list) else [x] for x in (new_out, old_out))
+        same = len(new_p) == len(old_p) and all(
+            np.array_equal(np.sort(a.outer_lo, axis=0), np.sort(b.outer_lo, axis=0))
+            and np.array_equal(np.sort(a.outer_hi, axis=0), np.sort(b.outer_hi, axis=0))
+            for a, b in zip(new_p, old_p, strict=True))  # fmt: skip
+        (om, op), (nm, np99) = _stats(old_t), _stats(new_t)
+        cpu_ratio = np.median(new_c) / np.median(old_c)
+        print(f"{name:<28} {om:>12.3f} {op:>9.3f} {nm:>13.3f} {np99:>10.3f} {nm / om:>6.2f} {cpu_ratio:>9.2f} "
+              f"{target:>8.1f}  {same}")  # fmt: skip
+
+
 def table_5(q_max: int) -> None:
     problem = case(3)
-    print(f"\nCase 3 (Table 5): {problem.outliers} outliers injected, no in_room; cumulated time over q")
-    print(f"{'q':>3} {'boxes':>6} {'volume':>10} {'time s':>7} {'cum. s':>7} truth in  bounding box")
+    print(f"\nCase 3 (Table 5): {problem.outliers} outliers injected, no in_room; OMNE's chain (each q from the "
+          f"previous q's leaves), cumulated time over q")  # fmt: skip
+    print(f"{'q':>3} {'boxes':>6} {'tested':>7} {'volume':>10} {'time s':>7} {'cum. s':>7} truth in  bounding box")
     total = 0.0
-    for q in range(q_max + 1):
-        paving, wall, _, _ = timed(lambda: problem.solve(q), 1)  # noqa: B023
+    start = time.perf_counter()
+    for q, paving in omne(problem, EPS, q_max, stop_when_nonempty=False):
+        wall = time.perf_counter() - start
         total += wall
         hull = paving.hull()
         box = "empty" if hull is None else "".join(
             f"[{lo:.2f}, {hi:.2f}]" for lo, hi in zip(np.floor(hull[0] * 100) / 100, np.ceil(hull[1] * 100) / 100,
                                                       strict=True))  # fmt: skip
-        print(f"{q:>3} {len(paving.outer_lo):>6} {paving.volume_outer:>10.3e} {wall:>7.2f} {total:>7.2f} "
-              f"{str(paving.contains(problem.truth)):<9} {box}")  # fmt: skip
+        print(f"{q:>3} {len(paving.outer_lo):>6} {paving.tested_boxes:>7} {paving.volume_outer:>10.3e} {wall:>7.2f} "
+              f"{total:>7.2f} {str(paving.contains(problem.truth)):<9} {box}")  # fmt: skip
+        start = time.perf_counter()
 
 
 def codac_landmarks(problem, q: int):
@@ -140,7 +221,7 @@ def landmarks(repeats: int) -> None:
 
 
 def lab_tracker(samples: int) -> None:
-    """The q-relaxed polygon update against the plain one, and the global restart, on the lab's 3 lidars."""
+    """One step: the q-relaxed polygon update against the plain one, and the global restart, on the lab's 3 lidars."""
     from hilloc.estimators.global_init import global_marker_set
     from hilloc.estimators.qrelaxed import qrelaxed_intersection, sensor_constraint
     from hilloc.estimators.types import SensorModel
@@ -186,17 +267,63 @@ def lab_tracker(samples: int) -> None:
           f"(field {lab.field().area:.1f} m^2), truth in {np.mean(restart['in']):.1%}")  # fmt: skip
 
 
+def lab_fooled(seeds: int, revolutions: int = 40) -> None:
+    """The lab pipeline on simulated scans, plain update against the q-relaxed window (k = 3, q = 1)."""
+    from dataclasses import replace
+
+    from hilloc.config import QRelaxedUpdate, load_calibration, load_hardware
+    from hilloc.live.pipeline import LabPipeline
+    from hilloc.simulation.fooled import fooled_lidar_scans
+    from hilloc.simulation.scene import Scene
+
+    hardware = load_hardware(ROOT / "hardware/lab.toml")
+    base = load_calibration(ROOT / "calibration/lab.toml", hardware)
+    bounds = tuple(replace(c, bearing_bound_rad=np.radians(4.0), range_bound_m=0.05) for c in base.lidars)
+    base = replace(base, lidars=bounds)
+    updates = (("plain", base), ("q-relaxed k=3 q=1", replace(base, qrelaxed_update=QRelaxedUpdate(3, 1))))
+    scenarios = (("no one fooled", None), ("leg 0.39 m off", (0.3, -0.25)), ("leg 0.11 m off", (0.1, -0.05)))
+    print(f"\nLab pipeline, simulated scans of 3 lidars, {revolutions} revolutions x {seeds} seeds; lidar 3 fooled "
+          f"(bar hidden, a chair leg seen) in revolutions 12-29; e_a 4 deg, e_r 0.05 m")  # fmt: skip
+    print(f"{'scenario':<15} {'update':<18} {'folds':>5} {'median ms':>9} {'p99 ms':>7} {'median m^2':>10} "
+          f"{'p90 m^2':>8} {'truth in':>8} {'emptied':>7}")  # fmt: skip
+    for scenario, leg in scenarios:
+        for name, calibration in updates:
+            times, areas, inside, emptied = [], [], [], 0
+            for seed in range(seeds):
+                scene = Scene()
+                pipeline = LabPipeline(hardware, calibration)
+                for scan, _ in fooled_lidar_scans(revolutions, np.random.default_rng(seed), scene, leg):
+                    t0 = time.perf_counter()
+                    result = pipeline.process(scan)
+                    dt = time.perf_counter() - t0
+                    if result is None:
+                        continue
+                    times.append(dt)
+                    marker = result.state.markers[0]
+                    areas.append(marker.area)
+                    inside.append(marker.contains(scene.bar_centre(result.time_s)))
+                emptied += pipeline.reinitializations
+            print(f"{scenario:<15} {name:<18} {len(times):>5} {1e3 * np.median(times):>9.2f} "
+                  f"{1e3 * np.percentile(times, 99):>7.2f} {np.median(areas):>10.4f} {np.percentile(areas, 90):>8.4f} "
+                  f"{np.mean(inside):>8.1%} {emptied:>7}")  # fmt: skip
+    print("(time per fold: LabPipeline.process, bar detection included; a plain update that empties the set "
+          "restarts from the global set, q = 1, and counts in 'emptied')")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--q-max", type=int, default=6, help="case 3: last q (default 6; the paper went to 10)")
+    parser.add_argument("--baseline", default="ad65fd6", help="revision to time against (git archive)")
     parser.add_argument("--quick", action="store_true", help="landmarks only")
     args = parser.parse_args()
     if not args.quick:
+        against_baseline(args.baseline, args.repeats, args.q_max)
         table_4(max(1, args.repeats // 2))
         case_2(args.repeats)
         table_5(args.q_max)
     landmarks(max(args.repeats, 20))
+    lab_fooled(3)
     lab_tracker(100)
 
 

@@ -11,16 +11,12 @@ from hilloc.config import ConfigError, QRelaxedUpdate, load_calibration, load_ha
 from hilloc.estimators.qrelaxed import ConstraintWindow, WindowEntry
 from hilloc.geometry import ConvexPolygon
 from hilloc.live.pipeline import LabPipeline
-from hilloc.simulation import lab
-from hilloc.simulation.scans import simulate_scan
-from hilloc.simulation.scene import Scene, chair_leg
-from hilloc.simulation.world import Pose2D
+from hilloc.simulation.fooled import fooled_lidar_scans
+from hilloc.simulation.scene import Scene
 
 from exact_oracle import contains
 
-E_A, E_R = math.radians(1.0), 0.02
 BEARING_BOUND, RANGE_BOUND = math.radians(4.0), 0.05  # as tests/test_pipeline.py: noise plus the bar's radius
-PERIOD_S = 1 / 5.5
 
 
 @pytest.fixture(scope="module")
@@ -36,27 +32,11 @@ def lab_files():
 LEG_OFFSETS = {"far": (0.3, -0.25), "near": (0.1, -0.05)}
 
 
-def fooled_scans(revolutions, rng, scene, leg_offset, fooled=2, fooled_from=12, fooled_until=30):
-    """Scans of the three lidars in the order they complete; lidar ``fooled`` sees, between those
-    revolutions, a chair leg at ``leg_offset`` from the bar while the bar is hidden from it."""
-    hidden = replace(scene, robot=lambda t: Pose2D(100.0, 100.0, 0.0))
-    offsets = (0.0, 0.061, 0.122)
-    plan = sorted((k * PERIOD_S + offsets[i] + PERIOD_S, i, k) for k in range(revolutions) for i in range(3))
-    for _, i, k in plan:
-        t0 = k * PERIOD_S + offsets[i]
-        seen = scene
-        if i == fooled and fooled_from <= k < fooled_until:
-            bx, by = scene.bar_centre(t0)
-            seen = replace(hidden, clutter=(chair_leg((bx + leg_offset[0], by + leg_offset[1])),))
-        scan, _ = simulate_scan(seen, f"lidar{i + 1}", lab.LIDAR_POSES[i], t0, rng, E_A, E_R)
-        yield scan, i == fooled and fooled_from <= k < fooled_until
-
-
 def run(hardware, calibration, leg_offset, seed=0, revolutions=40):
     scene = Scene()
     pipeline = LabPipeline(hardware, calibration)
     steps = []
-    for scan, fooled in fooled_scans(revolutions, np.random.default_rng(seed), scene, leg_offset):
+    for scan, fooled in fooled_lidar_scans(revolutions, np.random.default_rng(seed), scene, leg_offset):
         result = pipeline.process(scan)
         if result is not None:
             steps.append((result, fooled, contains(result.state.markers[0], scene.bar_centre(result.time_s))))

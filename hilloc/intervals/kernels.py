@@ -136,6 +136,8 @@ def _segment_remoteness(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, 
     p = _times(saxl, saxh, abyl, abyh, exact)
     q = _times(sayl, sayh, abxl, abxh, exact)
     detl, deth = _sub(p[0], p[1], q[0], q[1])
+    if deth < 0:  # the sensor is surely behind the segment: chi(0, ...) = +inf, as the reference ends with
+        return np.inf, np.inf
     d = _add(*_times(saxl, saxh, abxl, abxh, exact), *_times(sayl, sayh, abyl, abyh, exact))
     e = _add(*_times(sbxl, sbxh, abxl, abxh, exact), *_times(sbyl, sbyh, abyl, abyh, exact))
     f = _add(*_times(u1xl, u1xh, abxl, abxh, exact), *_times(u1yl, u1yh, abyl, abyh, exact))
