@@ -20,7 +20,8 @@ Prints, in one run:
   set area, containment, empty sets; and one-step figures of the q-relaxed polygon update and of
   the global restart.
 Times are wall-clock over ``--repeats`` runs in this process, after one warm-up run (numba's
-compiled kernels load then); with 5 repeats a p99 is about the slowest run.
+compiled kernels load then), with the process's CPU time beside them where the machine's load
+matters; with 5 repeats a p99 is about the slowest run.
 """
 
 from __future__ import annotations
@@ -115,8 +116,8 @@ def against_baseline(rev: str, repeats: int, q_max: int) -> None:
     rows = (("case 1, t_ideal, masks", new_1.solve, old_1.solve, 0.2),
             (f"case 3, q = 0..{q_max} cumulated", new_case_3, old_case_3, 5.0))  # fmt: skip
     print(f"Against {rev} (same process, runs interleaved, {repeats} each after a warm-up)")
-    print(f"{'problem':<28} {'rev median s':>12} {'rev p99 s':>9} {'this median s':>13} {'this p99 s':>10} "
-          f"{'ratio':>6} {'cpu ratio':>9} {'target s':>8}  same result")  # fmt: skip
+    print(f"{'problem':<28} {'rev median s':>12} {'rev p99 s':>9} {'rev cpu s':>9} {'this median s':>13} "
+          f"{'this p99 s':>10} {'this cpu s':>10} {'ratio':>6} {'cpu ratio':>9} {'target s':>8}  same")  # fmt: skip
     for name, new_fn, old_fn, target in rows:
         new_out, old_out = new_fn(), old_fn()  # warm-up (compiles or loads the kernels)
         new_t, old_t, new_c, old_c = [], [], [], []
@@ -132,9 +133,10 @@ def against_baseline(rev: str, repeats: int, q_max: int) -> None:
             and np.array_equal(np.sort(a.outer_hi, axis=0), np.sort(b.outer_hi, axis=0))
             for a, b in zip(new_p, old_p, strict=True))  # fmt: skip
         (om, op), (nm, np99) = _stats(old_t), _stats(new_t)
-        cpu_ratio = np.median(new_c) / np.median(old_c)
-        print(f"{name:<28} {om:>12.3f} {op:>9.3f} {nm:>13.3f} {np99:>10.3f} {nm / om:>6.2f} {cpu_ratio:>9.2f} "
-              f"{target:>8.1f}  {same}")  # fmt: skip
+        oc, nc = float(np.median(old_c)), float(np.median(new_c))
+        print(f"{name:<28} {om:>12.3f} {op:>9.3f} {oc:>9.3f} {nm:>13.3f} {np99:>10.3f} {nc:>10.3f} {nm / om:>6.2f} "
+              f"{nc / oc:>9.2f} {target:>8.1f}  {same}")  # fmt: skip
+    print("(median CPU time of this process: the machine is shared, and wall time doubles while another job runs)")
 
 
 def table_5(q_max: int) -> None:
