@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hilloc.intervals import kernels
-from hilloc.intervals.boxes import IntervalArray
+from hilloc.intervals.boxes import IntervalArray, _periodic_range
 from hilloc.intervals.cases import CASE3_ROOM, PAPER_MAP, sonar_ring
 from hilloc.intervals.room import RoomMap, _offset_points, _polar, in_room_boxes, remoteness_boxes
 
@@ -50,3 +50,20 @@ def test_in_room_kernel_equals_the_numpy_reference(room):
     want = in_room_boxes(px, py, room, compiled=False)
     assert got.dtype == want.dtype and np.array_equal(got, want)
     assert len(np.unique(want)) == 3  # true, false and undecided boxes all tried
+
+
+def test_periodic_range_kernel_equals_the_numpy_reference():
+    """Interval sine and cosine: narrow, wide, wider than 2 pi, around extrema, and infinite ends."""
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(-20, 20, 20000)
+    width = 10.0 ** rng.uniform(-12, 1.2, len(lo))
+    width[:50] = 0.0
+    lo[50:100] = np.round(lo[50:100] / (np.pi / 2)) * (np.pi / 2)  # ends on (float) extrema
+    hi = lo + width
+    hi[100:110], lo[110:120] = np.inf, -np.inf
+    for func, phase in ((np.cos, 0.0), (np.sin, np.pi / 2)):
+        with np.errstate(invalid="ignore"):  # the trigonometric functions of infinite ends
+            got = _periodic_range(func, IntervalArray(lo, hi), phase, compiled=True)
+            want = _periodic_range(func, IntervalArray(lo, hi), phase, compiled=False)
+        assert np.array_equal(got.lo, want.lo) and np.array_equal(got.hi, want.hi)
+        assert (want.hi == 1.0).sum() > 100 and (want.hi < 1.0).sum() > 100

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hilloc.intervals import kernels
+
 #: Absolute widening of sin/cos results: 9 ulps of 1.0, above numpy's documented 4-ulp error.
 TRIG_SLACK = 2e-15
 TWO_PI = 2.0 * math.pi
@@ -138,13 +140,22 @@ def _as_ia(x) -> IntervalArray:
     return x if isinstance(x, IntervalArray) else IntervalArray.point(x)
 
 
-def _periodic_range(func, x: IntervalArray, phase: float) -> IntervalArray:
+def _flat_pair(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two arrays can go to a kernel as they are: 1-D, float64, contiguous, equal lengths."""
+    return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.ndim == 1 and a.shape == b.shape
+            and a.dtype == np.float64 == b.dtype and a.flags.c_contiguous and b.flags.c_contiguous)  # fmt: skip
+
+
+def _periodic_range(func, x: IntervalArray, phase: float, compiled: bool = kernels.AVAILABLE) -> IntervalArray:
     """Range of cos(t - phase) over x: the endpoint values, and +-1 where an extremum k*pi is inside.
 
     The extremum search is widened by a relative 1e-9 so that rounding in k never misses one
-    (a spurious extremum only widens the result).
+    (a spurious extremum only widens the result). ``compiled``: after numpy's sines or cosines
+    of the ends, ``kernels.periodic_range`` does the rest (the same floats).
     """
     lo_v, hi_v = func(x.lo), func(x.hi)
+    if compiled and _flat_pair(x.lo, x.hi):
+        return IntervalArray(*kernels.periodic_range(x.lo, x.hi, lo_v, hi_v, phase, TRIG_SLACK, TWO_PI))
     lo = np.minimum(lo_v, hi_v)
     hi = np.maximum(lo_v, hi_v)
     start = (x.lo - phase) / math.pi

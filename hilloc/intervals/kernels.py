@@ -237,3 +237,29 @@ def in_room(pxl, pxh, pyl, pyh, ax, ay, bx, by):
                 undecided = True
         out[i] = 3 if undecided else (_TRUE if winding == 1 else _FALSE)
     return out
+
+
+@_jit
+def periodic_range(x_lo, x_hi, lo_v, hi_v, phase, slack, two_pi):
+    """boxes._periodic_range after its two numpy calls: the range of cos(t - phase) over [x_lo, x_hi]
+    from the endpoint values ``lo_v``, ``hi_v``, with +-1 where an extremum k pi is inside."""
+    n = len(x_lo)
+    out_lo, out_hi = np.empty(n), np.empty(n)
+    for i in range(n):
+        a, b = x_lo[i], x_hi[i]
+        if not (np.isfinite(a) and np.isfinite(b)) or b - a >= two_pi:
+            out_lo[i], out_hi[i] = -1.0, 1.0
+            continue
+        lo, hi = min(lo_v[i], hi_v[i]), max(lo_v[i], hi_v[i])
+        start = (a - phase) / np.pi
+        stop = (b - phase) / np.pi
+        k_first = np.ceil(start - 1e-9 * (1.0 + abs(start)))
+        reach = stop + 1e-9 * (1.0 + abs(stop))
+        has_first = k_first <= reach
+        has_second = k_first + 1 <= reach
+        first_is_max = k_first % 2.0 == 0
+        has_max = (has_first and first_is_max) or (has_second and not first_is_max)
+        has_min = (has_first and not first_is_max) or (has_second and first_is_max)
+        out_hi[i] = 1.0 if has_max else min(1.0, hi + slack)
+        out_lo[i] = -1.0 if has_min else max(-1.0, lo - slack)
+    return out_lo, out_hi

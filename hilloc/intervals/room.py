@@ -73,6 +73,11 @@ class RoomMap:
         object.__setattr__(self, "ab_x", vx)
         object.__setattr__(self, "ab_y", vy)
         object.__setattr__(self, "ab_norm", norm)
+        # The segment arguments of kernels.remoteness_within: a, b, ab's and |ab|'s ends, exactness.
+        ends = [np.ascontiguousarray(np.reshape(e, -1), dtype=float) for v in (vx, vy, norm)
+                for e in ((v.lo, v.hi) if isinstance(v, IntervalArray) else (v, v))]  # fmt: skip
+        coords = [np.ascontiguousarray(c, dtype=float) for c in (self.ax, self.ay, self.bx, self.by)]
+        object.__setattr__(self, "kernel_segments", (*coords, *ends, exact))
 
     @property
     def size(self) -> int:
@@ -194,13 +199,9 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
     u2a = heading + half_aperture
     cones = (sx, sy, u1a.cos(), u1a.sin(), u2a.cos(), u2a.sin())
     if within is not None and compiled:
-        ends = [np.ascontiguousarray(np.broadcast_to(e, np.shape(sx.lo)), dtype=float)
-                for c in cones for e in (c.lo, c.hi)]  # fmt: skip
-        ab = [np.ascontiguousarray(np.reshape(e, -1), dtype=float) for v in (room.ab_x, room.ab_y, room.ab_norm)
-              for e in ((v.lo, v.hi) if isinstance(v, IntervalArray) else (v, v))]  # fmt: skip
-        exact = not isinstance(room.ab_x, IntervalArray)
-        lo, hi = kernels.remoteness_within(*ends, np.ascontiguousarray(within, dtype=float), room.ax, room.ay,
-                                           room.bx, room.by, *ab, exact)  # fmt: skip
+        shape = np.shape(sx.lo)
+        ends = [_kernel_array(e, shape) for c in cones for e in (c.lo, c.hi)]
+        lo, hi = kernels.remoteness_within(*ends, _kernel_array(within, shape), *room.kernel_segments)
         return IntervalArray(lo, hi)
     seg = (room.ax, room.ay, room.bx, room.by, _row(room.ab_x), _row(room.ab_y), _row(room.ab_norm))
     if within is None:
@@ -221,6 +222,13 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
         out_lo[pair[starts]] = np.minimum.reduceat(r_lo, starts)
         out_hi[pair[starts]] = np.minimum.reduceat(r_hi, starts)
     return IntervalArray(out_lo, out_hi)
+
+
+def _kernel_array(a, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a contiguous float64 array of ``shape`` (itself when it is one already)."""
+    if isinstance(a, np.ndarray) and a.shape == shape and a.dtype == np.float64 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float)
 
 
 def _row(v):
@@ -305,8 +313,9 @@ def in_room_boxes(px: IntervalArray, py: IntervalArray, room: RoomMap,
     ``compiled``: run ``kernels.in_room`` (the same values, faster).
     """
     if compiled:
-        ends = [np.ascontiguousarray(np.broadcast_to(e, px.shape), dtype=float) for e in (px.lo, px.hi, py.lo, py.hi)]
-        return kernels.in_room(*ends, room.ax, room.ay, room.bx, room.by)
+        shape = px.shape
+        ends = [_kernel_array(e, shape) for e in (px.lo, px.hi, py.lo, py.hi)]
+        return kernels.in_room(*ends, *room.kernel_segments[:4])
     xmin, xmax = np.minimum(room.ax, room.bx), np.maximum(room.ax, room.bx)
     ymin, ymax = np.minimum(room.ay, room.by), np.maximum(room.ay, room.by)
     overlap = ((px.lo[:, None] <= xmax) & (px.hi[:, None] >= xmin)
