@@ -144,31 +144,37 @@ def _segment_remoteness(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, 
     g = _add(*_times(u2xl, u2xh, abxl, abxh, exact), *_times(u2yl, u2yh, abyl, abyh, exact))
     t_h = _and(_and(_nonpositive(d[0], d[1]), _positive(e[0], e[1])),
                _and(_nonpositive(f[0], f[1]), _positive(g[0], g[1])))  # fmt: skip
-    dl = _divide_nonneg(max(detl, 0.0), max(deth, 0.0), nl, nh)
-    r_lo, r_hi = _chi_inf(t_h, dl[0], dl[1])
+    r_lo, r_hi = np.inf, np.inf  # chi(0, ...) of every candidate below: nothing to compute
+    if t_h != _FALSE:
+        dl = _divide_nonneg(max(detl, 0.0), max(deth, 0.0), nl, nh)
+        r_lo, r_hi = _chi_inf(t_h, dl[0], dl[1])
     d1a = _sub(*_mul(u1xl, u1xh, sayl, sayh), *_mul(u1yl, u1yh, saxl, saxh))
     d2a = _sub(*_mul(u2xl, u2xh, sayl, sayh), *_mul(u2yl, u2yh, saxl, saxh))
     d1b = _sub(*_mul(u1xl, u1xh, sbyl, sbyh), *_mul(u1yl, u1yh, sbxl, sbxh))
     d2b = _sub(*_mul(u2xl, u2xh, sbyl, sbyh), *_mul(u2yl, u2yh, sbxl, sbxh))
     # the segment's ends inside the cone, eq. (7)
     t_v = _and(_positive(d1a[0], d1a[1]), _nonpositive(d2a[0], d2a[1]))
-    n = _sqrt(*_add(*_square(saxl, saxh), *_square(sayl, sayh)))
-    c = _chi_inf(t_v, n[0], n[1])
-    r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
+    if t_v != _FALSE:
+        n = _sqrt(*_add(*_square(saxl, saxh), *_square(sayl, sayh)))
+        c = _chi_inf(t_v, n[0], n[1])
+        r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
     t_v = _and(_positive(d1b[0], d1b[1]), _nonpositive(d2b[0], d2b[1]))
-    n = _sqrt(*_add(*_square(sbxl, sbxh), *_square(sbyl, sbyh)))
-    c = _chi_inf(t_v, n[0], n[1])
-    r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
+    if t_v != _FALSE:
+        n = _sqrt(*_add(*_square(sbxl, sbxh), *_square(sbyl, sbyh)))
+        c = _chi_inf(t_v, n[0], n[1])
+        r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
     # the cone's edges crossing the segment, eq. (8)
     numl, numh = _abs(detl, deth)
     t_u = _and(_nonpositive(d1a[0], d1a[1]), _positive(d1b[0], d1b[1]))
-    den = _abs(*_sub(*_times(u1yl, u1yh, abxl, abxh, exact), *_times(u1xl, u1xh, abyl, abyh, exact)))
-    c = _chi_inf(t_u, *_divide_nonneg(numl, numh, den[0], den[1]))
-    r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
+    if t_u != _FALSE:
+        den = _abs(*_sub(*_times(u1yl, u1yh, abxl, abxh, exact), *_times(u1xl, u1xh, abyl, abyh, exact)))
+        c = _chi_inf(t_u, *_divide_nonneg(numl, numh, den[0], den[1]))
+        r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
     t_u = _and(_nonpositive(d2a[0], d2a[1]), _positive(d2b[0], d2b[1]))
-    den = _abs(*_sub(*_times(u2yl, u2yh, abxl, abxh, exact), *_times(u2xl, u2xh, abyl, abyh, exact)))
-    c = _chi_inf(t_u, *_divide_nonneg(numl, numh, den[0], den[1]))
-    r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
+    if t_u != _FALSE:
+        den = _abs(*_sub(*_times(u2yl, u2yh, abxl, abxh, exact), *_times(u2xl, u2xh, abyl, abyh, exact)))
+        c = _chi_inf(t_u, *_divide_nonneg(numl, numh, den[0], den[1]))
+        r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
     return _chi_inf(_positive(detl, deth), r_lo, r_hi)
 
 
