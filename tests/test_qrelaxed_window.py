@@ -32,14 +32,24 @@ def lab_files():
 LEG_OFFSETS = {"far": (0.3, -0.25), "near": (0.1, -0.05)}
 
 
-def run(hardware, calibration, leg_offset, seed=0, revolutions=40):
+def sectors(scan, count=8):
+    """A revolution cut into ``count`` sectors, as the live reader hands them to ``stream``."""
+    bounds = np.linspace(0, len(scan.angles_rad), count + 1).astype(int)
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        times = scan.sample_times_s[a:b]
+        yield replace(scan, angles_rad=scan.angles_rad[a:b], ranges_m=scan.ranges_m[a:b], quality=scan.quality[a:b],
+                      sample_times_s=times, t_start_s=float(times[0]), t_end_s=float(times[-1]))  # fmt: skip
+
+
+def run(hardware, calibration, leg_offset, seed=0, revolutions=40, streamed=False):
     scene = Scene()
     pipeline = LabPipeline(hardware, calibration)
     steps = []
     for scan, fooled in fooled_lidar_scans(revolutions, np.random.default_rng(seed), scene, leg_offset):
-        result = pipeline.process(scan)
-        if result is not None:
-            steps.append((result, fooled, contains(result.state.markers[0], scene.bar_centre(result.time_s))))
+        for part in sectors(scan) if streamed else [scan]:
+            result = pipeline.stream(part) if streamed else pipeline.process(part)
+            if result is not None:
+                steps.append((result, fooled, contains(result.state.markers[0], scene.bar_centre(result.time_s))))
     return pipeline, steps
 
 
@@ -52,11 +62,12 @@ def test_one_fooled_lidar_empties_or_misleads_the_plain_update(lab_files):
     assert sum(not inside for *_, inside in steps) >= 10
 
 
+@pytest.mark.parametrize("streamed", [False, True], ids=["scan-wise", "sector-wise"])
 @pytest.mark.parametrize("leg", sorted(LEG_OFFSETS))
-def test_the_q_relaxed_window_keeps_the_truth_at_every_step(lab_files, leg):
+def test_the_q_relaxed_window_keeps_the_truth_at_every_step(lab_files, leg, streamed):
     hardware, calibration = lab_files
     relaxed = replace(calibration, qrelaxed_update=QRelaxedUpdate(window_updates=3, outliers=1))
-    pipeline, steps = run(hardware, relaxed, LEG_OFFSETS[leg])
+    pipeline, steps = run(hardware, relaxed, LEG_OFFSETS[leg], streamed=streamed)
     assert sum(fooled for _, fooled, _ in steps) >= 10
     assert pipeline.reinitializations == 0 and not pipeline.empty_events
     assert all(inside for *_, inside in steps)
