@@ -77,10 +77,14 @@ def test_a_search_from_the_previous_leaves_finds_the_sets_of_a_search_from_scrat
         assert np.prod(leaves.hi - leaves.lo, axis=1).sum() == 16.0
 
 
-def test_seeds_need_the_tests_mask_layout():
-    first = pave(np.array([-2.0, -2.0]), np.array([2.0, 2.0]), all_of(InDisk([1.0])), 0.5, keep_leaves=True)
-    with pytest.raises(ValueError, match="masks of width 1"):
-        pave(np.array([-2.0, -2.0]), np.array([2.0, 2.0]), qrelaxed(InDisk([1.0, 2.0]), 1), 0.5, seeds=first.leaves)
+def test_seeds_need_a_test_on_the_same_leaves():
+    lo0, hi0 = np.array([-2.0, -2.0]), np.array([2.0, 2.0])
+    family = InDisk([1.0, 2.0])
+    first = pave(lo0, hi0, all_of(family), 0.5, keep_leaves=True)
+    pave(lo0, hi0, qrelaxed(family, 1), 0.5, seeds=first.leaves)  # same leaves: fine
+    for other in (qrelaxed(InDisk([1.0, 2.0, 3.0]), 1), qrelaxed(InDisk([3.0, 4.0]), 1)):  # other width, other leaf
+        with pytest.raises(ValueError, match="masks of other leaf tests"):
+            pave(lo0, hi0, other, 0.5, seeds=first.leaves)
 
 
 def test_merge_joins_exact_siblings_only():

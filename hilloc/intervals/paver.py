@@ -33,12 +33,17 @@ _MAX_DEPTH = 62
 
 @dataclass(frozen=True)
 class Leaves:
-    """Boxes (n, d) with their mask rows (n, width) and heap ids (n,): a search's leaves, or its seeds."""
+    """Boxes (n, d) with their mask rows (n, width) and heap ids (n,): a search's leaves, or its seeds.
+
+    ``layout`` names the leaf tests behind the mask columns (``InclusionTest.mask_layout``), so
+    that masks are never read by a test made of other leaves.
+    """
 
     lo: np.ndarray
     hi: np.ndarray
     mask: np.ndarray
     ids: np.ndarray
+    layout: tuple[tuple[int, int], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -124,8 +129,9 @@ def pave(
     if seeds is None:
         stack = [(lo0, hi0, np.full((1, width), b.UNKNOWN), np.ones(1, dtype=np.int64))]
     else:
-        if seeds.mask.shape[1] != width:
-            raise ValueError(f"seeds carry masks of width {seeds.mask.shape[1]}, the test's is {width}")
+        if seeds.mask.shape[1] != width or seeds.layout != _layout_key(offsets):
+            raise ValueError(f"seeds carry masks of other leaf tests (width {seeds.mask.shape[1]}; the test's: "
+                             f"{width}): seeds must come from a test built on the same leaves")  # fmt: skip
         ctx = Context(seeds.lo, seeds.hi, seeds.mask.copy(), offsets, mask_only=True)
         value = test.evaluate_in(ctx, np.ones((len(seeds.lo), 1), dtype=bool))[:, 0]
         true, false, rest = value == b.TRUE, value == b.FALSE, value == b.UNKNOWN
@@ -185,8 +191,13 @@ def pave(
     if keep_leaves:
         empty = Leaves(np.empty((0, d)), np.empty((0, d)), np.empty((0, width), np.uint8), np.empty(0, np.int64))
         parts = kept or [empty]
-        leaves = Leaves(*(np.concatenate(p) for p in zip(*((x.lo, x.hi, x.mask, x.ids) for x in parts), strict=True)))
+        arrays = (np.concatenate(p) for p in zip(*((x.lo, x.hi, x.mask, x.ids) for x in parts), strict=True))
+        leaves = Leaves(*arrays, layout=_layout_key(offsets))
     return Paving(outer[0], outer[1], inner[0], inner[1], evaluations, tested, leaves)
+
+
+def _layout_key(offsets: dict[int, int]) -> tuple[tuple[int, int], ...]:
+    return tuple(sorted(offsets.items(), key=lambda item: item[1]))
 
 
 def merge_siblings(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
