@@ -37,6 +37,10 @@ def _config_check(args: argparse.Namespace) -> int:
         )
     source = calibration.provenance.get("source", "not recorded")
     print(f"{calibration.path}: v_max {calibration.max_speed_mps:.3f} m/s; source: {source}")
+    relaxed = calibration.qrelaxed_update
+    update = "plain (every lidar update trusted)" if relaxed is None else (
+        f"q-relaxed: all but {relaxed.outliers} of the last {relaxed.window_updates} lidar updates")
+    print(f"{calibration.path}: tracker update {update}")
     for lidar in missing_ports(hardware):
         port = next(h.port for h in hardware.lidars if h.lidar_id == lidar)
         print(f"warning: {hardware.path}: {lidar}: port {port} does not exist right now "

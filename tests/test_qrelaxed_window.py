@@ -3,6 +3,7 @@ fooled (the bar occluded while a chair leg is seen) neither empties the set nor 
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -119,3 +120,15 @@ def test_the_calibration_key_is_read_and_checked():
     for body, message in bad.items():
         with pytest.raises(ConfigError, match=message):
             load_calibration("c.toml", text=CALIBRATION_HEAD + "[qrelaxed_update]\n" + body)
+
+
+def test_config_check_names_the_update(tmp_path, capsys):
+    from hilloc.cli import main
+
+    calibration = tmp_path / "lab.toml"
+    calibration.write_text(Path("calibration/lab.toml").read_text() + "\n[qrelaxed_update]\nwindow_updates = 3\n"
+                           "outliers = 1\n")  # fmt: skip
+    assert main(["config", "check", "--hardware", "hardware/lab.toml", "--calibration", str(calibration)]) == 0
+    assert "tracker update q-relaxed: all but 1 of the last 3 lidar updates" in capsys.readouterr().out
+    assert main(["config", "check", "--hardware", "hardware/lab.toml", "--calibration", "calibration/lab.toml"]) == 0
+    assert "tracker update plain" in capsys.readouterr().out
