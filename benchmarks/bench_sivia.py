@@ -16,7 +16,8 @@ Prints, in one run:
   forward-backward contractor) and codac's ``pave`` with ``SepInverse`` separators (``&`` / ``SepQInter``),
   boxes, truth inside, median and p99 time, and the time ratio hilloc / codac;
 - the lab tracker on simulated scans with one lidar fooled (``hilloc.simulation.fooled``): the
-  plain update against the q-relaxed one over the last 3 lidar updates (q = 1), time per fold,
+  plain update against the q-relaxed one over the last 3 lidar updates and over each lidar's
+  latest update (q = 1), time per fold,
   set area, containment, empty sets; and one-step figures of the q-relaxed polygon update and of
   the global restart.
 Times are wall-clock over ``--repeats`` runs in this process, after one warm-up run (numba's
@@ -270,7 +271,8 @@ def lab_tracker(samples: int) -> None:
 
 
 def lab_fooled(seeds: int, revolutions: int = 40) -> None:
-    """The lab pipeline on simulated scans, plain update against the q-relaxed window (k = 3, q = 1)."""
+    """The lab pipeline on simulated scans, plain update against the q-relaxed windows (the last 3
+    updates, and each lidar's latest; q = 1)."""
     from dataclasses import replace
 
     from hilloc.config import QRelaxedUpdate, load_calibration, load_hardware
@@ -282,7 +284,8 @@ def lab_fooled(seeds: int, revolutions: int = 40) -> None:
     base = load_calibration(ROOT / "calibration/lab.toml", hardware)
     bounds = tuple(replace(c, bearing_bound_rad=np.radians(4.0), range_bound_m=0.05) for c in base.lidars)
     base = replace(base, lidars=bounds)
-    updates = (("plain", base), ("q-relaxed k=3 q=1", replace(base, qrelaxed_update=QRelaxedUpdate(3, 1))))
+    updates = (("plain", base), ("q-relaxed k=3 q=1", replace(base, qrelaxed_update=QRelaxedUpdate(3, 1))),
+               ("q-relaxed each q=1", replace(base, qrelaxed_update=QRelaxedUpdate(None, 1))))  # fmt: skip
     scenarios = (("no one fooled", None), ("leg 0.39 m off", (0.3, -0.25)), ("leg 0.11 m off", (0.1, -0.05)))
     print(f"\nLab pipeline, simulated scans of 3 lidars, {revolutions} revolutions x {seeds} seeds; lidar 3 fooled "
           f"(bar hidden, a chair leg seen) in revolutions 12-29; e_a 4 deg, e_r 0.05 m")  # fmt: skip

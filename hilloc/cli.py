@@ -38,8 +38,12 @@ def _config_check(args: argparse.Namespace) -> int:
     source = calibration.provenance.get("source", "not recorded")
     print(f"{calibration.path}: v_max {calibration.max_speed_mps:.3f} m/s; source: {source}")
     relaxed = calibration.qrelaxed_update
-    update = "plain (every lidar update trusted)" if relaxed is None else (
-        f"q-relaxed: all but {relaxed.outliers} of the last {relaxed.window_updates} lidar updates")
+    if relaxed is None:
+        update = "plain (every lidar update trusted)"
+    else:
+        n = relaxed.window_updates
+        update = f"q-relaxed: all but {relaxed.outliers} of " + (
+            "each lidar's latest update" if n is None else f"the last {n} lidar updates")
     print(f"{calibration.path}: tracker update {update}")
     for lidar in missing_ports(hardware):
         port = next(h.port for h in hardware.lidars if h.lidar_id == lidar)

@@ -167,9 +167,10 @@ class LidarCalibration:
 @dataclass(frozen=True)
 class QRelaxedUpdate:
     """``[qrelaxed_update]``: the tracker trusts all but ``outliers`` of the last ``window_updates``
-    lidar updates (Kieffer et al. 2000's q-relaxed AND over a window; docs/sivia.md)."""
+    lidar updates, or (``window_updates`` None, ``window = "each_lidar"``) of every lidar's latest
+    update (Kieffer et al. 2000's q-relaxed AND over a window; docs/sivia.md)."""
 
-    window_updates: int
+    window_updates: int | None
     outliers: int
 
 
@@ -335,18 +336,27 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
     return hardware
 
 
-def _qrelaxed_update(root: _Fields) -> QRelaxedUpdate | None:
-    """The optional ``[qrelaxed_update]`` table: integers 0 < outliers < window_updates."""
+def _qrelaxed_update(root: _Fields, lidars: int) -> QRelaxedUpdate | None:
+    """The optional ``[qrelaxed_update]`` table: ``window`` = "last_updates" (default, with
+    ``window_updates`` = k >= 2) or "each_lidar"; ``outliers`` = q, 1 <= q < the window's size."""
     if "qrelaxed_update" not in root.table:
         root.known.add("qrelaxed_update")
         return None
     f = root.table_of("qrelaxed_update")
-    window = f.get("window_updates", expected="an integer >= 2 (the last lidar updates the tracker weighs)")
-    if isinstance(window, bool) or not isinstance(window, int) or window < 2:
-        raise f.fail("window_updates", "an integer >= 2 (the last lidar updates the tracker weighs)", window)
-    expected = f"an integer from 1 to window_updates - 1 = {window - 1} (how many of them may be wrong)"
+    kind = f.choice("window", ("last_updates", "each_lidar"), default="last_updates")
+    if kind == "last_updates":
+        size_text = "an integer >= 2 (the last lidar updates the tracker weighs)"
+        size = f.get("window_updates", expected=size_text)
+        if isinstance(size, bool) or not isinstance(size, int) or size < 2:
+            raise f.fail("window_updates", size_text, size)
+        window, bound = size, "window_updates - 1"
+    else:
+        if "window_updates" in f.table:
+            raise f.fail("window_updates", 'no value with window = "each_lidar"', f.table["window_updates"])
+        window, bound, size = None, "the number of lidars - 1", lidars
+    expected = f"an integer from 1 to {bound} = {size - 1} (how many of them may be wrong)"
     outliers = f.get("outliers", expected=expected)
-    if isinstance(outliers, bool) or not isinstance(outliers, int) or not 0 < outliers < window:
+    if isinstance(outliers, bool) or not isinstance(outliers, int) or not 0 < outliers < size:
         raise f.fail("outliers", expected, outliers)
     f.finish()
     return QRelaxedUpdate(window, outliers)
@@ -388,7 +398,7 @@ def load_calibration(path: Path | str, hardware: Hardware | None = None, text: s
         max_speed_mps=robot.number("max_speed_mps", "a speed in m/s > 0", low=0, low_open=True),
         lidars=tuple(lidars),
         provenance=dict(provenance),
-        qrelaxed_update=_qrelaxed_update(root),
+        qrelaxed_update=_qrelaxed_update(root, len(lidars)),
     )
     robot.finish()
     root.finish()

@@ -81,7 +81,8 @@ class WindowEntry:
 
 
 class ConstraintWindow:
-    """The constraints of the last ``updates`` lidar updates, of which at most ``outliers`` may be wrong.
+    """The window of lidar updates the q-relaxed update weighs, of which at most ``outliers`` may be wrong:
+    the last ``updates`` updates of any sensors, or (``updates`` None) each sensor's latest update.
 
     A wrong update is one whose assumptions fail (the bar not among its detections, e.g. occluded
     while a chair leg is seen, or a bound violated). ``relaxed`` is the q-relaxed update of eq.
@@ -89,26 +90,33 @@ class ConstraintWindow:
     itself failed, so what the window holds is no evidence any more).
     """
 
-    def __init__(self, updates: int, outliers: int) -> None:
-        if not (isinstance(updates, int) and isinstance(outliers, int) and 0 < outliers < updates):
+    def __init__(self, outliers: int, updates: int | None = None) -> None:
+        if not isinstance(outliers, int) or outliers < 1 or (
+                updates is not None and not (isinstance(updates, int) and outliers < updates)):  # fmt: skip
             raise ValueError(f"ConstraintWindow needs integers 0 < outliers < updates, got {outliers}, {updates}")
         self.updates, self.outliers = updates, outliers
-        self._entries: deque[WindowEntry] = deque(maxlen=updates)
+        self._last: deque[WindowEntry] = deque(maxlen=updates)
+        self._latest: dict[int, WindowEntry] = {}
 
     @property
     def entries(self) -> tuple[WindowEntry, ...]:
-        return tuple(self._entries)
+        return tuple(self._last) if self.updates is not None else tuple(self._latest.values())
 
-    def add(self, entry: WindowEntry) -> None:
-        self._entries.append(entry)
+    def add(self, sensor: int, entry: WindowEntry) -> None:
+        """Sensor ``sensor``'s update joins the window (replacing its previous one, per sensor)."""
+        if self.updates is not None:
+            self._last.append(entry)
+        else:
+            self._latest[sensor] = entry
 
     def clear(self) -> None:
-        self._entries.clear()
+        self._last.clear()
+        self._latest.clear()
 
     def relaxed(self, prior: ConvexPolygon, grown: Sequence[ConvexPolygon]) -> ConvexPolygon:
         """The points of ``prior`` in all but at most q of ``grown``: the window's constraints, in
         ``entries`` order, each grown to the prior's time. While the window holds q or fewer
         updates the prior is returned (each of them may be wrong)."""
-        if len(grown) != len(self._entries):
-            raise ValueError(f"{len(grown)} grown constraints for a window of {len(self._entries)}")
+        if len(grown) != len(self.entries):
+            raise ValueError(f"{len(grown)} grown constraints for a window of {len(self.entries)}")
         return qrelaxed_intersection(prior, grown, self.outliers)

@@ -184,7 +184,7 @@ class LabPipeline:
         )
         self.restart_outliers = restart_outliers
         relaxed = calibration.qrelaxed_update
-        self.outlier_window = None if relaxed is None else ConstraintWindow(relaxed.window_updates, relaxed.outliers)
+        self.outlier_window = None if relaxed is None else ConstraintWindow(relaxed.outliers, relaxed.window_updates)
         self.sensor_models = tuple(models)
         # The last scan's detections of each lidar, with the oldest detection's time.
         self.last_scans: dict[int, tuple[float, list[Detection]]] = {}
@@ -347,9 +347,10 @@ class LabPipeline:
     def _fold_q_relaxed(self, lidar_id: str, detections: tuple[BarDetection, ...], measurement: dict,
                         t: float, time_bound_s: float, newest: float) -> StepResult:  # fmt: skip
         """``_fold`` with the calibration's ``[qrelaxed_update]`` (docs/sivia.md, "The q-relaxed
-        update over a window"): this update's constraint joins the window of the last k, and the
-        set keeps its points in all but q of the window's constraints, each grown by v_max times
-        its age and clock bound. A late update needs no going back (the growth is symmetric in time)."""
+        update over a window"): this update's constraint joins the window (the last k, or each
+        lidar's latest), and the set keeps its points in all but q of the window's constraints, each
+        grown by v_max times its age and clock bound. A late update needs no going back (the growth
+        is symmetric in time)."""
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t
@@ -366,7 +367,7 @@ class LabPipeline:
         ((index, dets),) = measurement.items()
         state, window = self.localizer.state, self.outlier_window
         constraint = sensor_constraint(state.sensors[index], self.sensor_models[index], dets)
-        window.add(WindowEntry(t, time_bound_s, constraint))
+        window.add(index, WindowEntry(t, time_bound_s, constraint))
         grown = [self.localizer.motion.propagate((e.constraint,), state.heading,
                                                  _plus(_elapsed_at_most(self.time_s, e.time_s), e.time_bound_s))[0][0]
                  for e in window.entries]  # fmt: skip
