@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from itertools import combinations
 
 from hilloc.estimators.types import Detection, SensorModel, SensorState
-from hilloc.geometry import Arc, ConvexPolygon, hull_of
+from hilloc.geometry import ConvexPolygon, Interval, hull_of
 
 
 def qrelaxed_intersection(prior: ConvexPolygon, constraints: Sequence[ConvexPolygon], q: int) -> ConvexPolygon:
@@ -63,8 +63,7 @@ def sensor_constraint(sensor: SensorState, model: SensorModel, detections: Seque
         if det.range_m is None:
             raise ValueError("sensor_constraint: a detection has no range")
         e_a, e_r = det.widened_bounds(model.bearing_bound_rad, model.range_bound_m)
-        heading = sensor.heading
-        directions = Arc.from_bounds(heading.lo + det.bearing_rad - e_a, heading.hi + det.bearing_rad + e_a)
+        directions = sensor.heading.shift(Interval(det.bearing_rad - e_a, det.bearing_rad + e_a))  # as eq. (13)
         sector = ConvexPolygon.annular_sector((0.0, 0.0), det.range_m - e_r, det.range_m + e_r, directions,
                                               arc_step_rad)  # fmt: skip
         parts.append(sensor.position.minkowski(sector))
