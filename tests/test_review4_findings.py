@@ -130,14 +130,16 @@ def test_intersection_and_sum_near_the_float_limit_raise_instead_of_reporting():
 
 # ----- sectors past a half-turn: widened for inner points that are no longer there -----------------
 def test_a_ring_past_a_half_turn_gets_a_larger_polygon_than_the_sector_around_it():
-    """Rule 7 after the sector change: past a half-turn no inner points are placed, yet the
-    angular widening still divides by the inner chord's radius r_min - guard (``nearest``), the
-    radius of vertices that no longer exist. With a small positive r_min far from the origin
-    the widening reaches the gap and the set becomes a 120-gon disk: the annular sector
-    r in [1e-7, 30], t in [0, 1.5 pi] at (1e7, 0) gets exact area 2828.1, while the circular
-    sector r in [0, 30] over the same arc, which contains it, gets 2571.0 (10 % less; at
-    (1e4, 0) with r_min = 1.2e-9 also 9.7 %). Outer, so a precision finding: the nearest vertices
-    past a half-turn (without an apex) are the outer ones, at r_max + guard."""
+    """Rule 7 after the sector change: past a half-turn no inner points are placed, but the
+    angular widening still divides by r_min - guard (``nearest``). With a small positive r_min
+    far from the origin the widening reaches the gap and the set becomes a 120-gon disk: the
+    annular sector r in [1e-7, 30], t in [0, 1.5 pi] at (1e7, 0) gets exact area 2828.1, while
+    the circular sector r in [0, 30] over the same arc, which contains it, gets 2571.0 (10 %
+    less; at (1e4, 0) with r_min = 1.2e-9, 9.7 %). Outer, so a precision finding. (Simply
+    widening by r_max + guard past a half-turn would be unsound: the r_min - guard term is what
+    keeps the inner arc's ends inside the rounded chord near the centre, see the report; past a
+    half-turn the circular sector's polygon, whose apex is exact, contains the ring and is the
+    tighter sound answer.)"""
     arc = Arc.from_bounds(0.0, 1.5 * math.pi)
     ring = ConvexPolygon.annular_sector((1e7, 0.0), 1e-7, 30.0, arc)
     sector = ConvexPolygon.annular_sector((1e7, 0.0), 0.0, 30.0, arc)
