@@ -147,6 +147,24 @@ def test_the_kernels_run_on_ordinary_sets():
         assert k.bearing_range(p._coords(), q._coords())[0] == k.DONE
     assert bits((a & c).points) == bits(reference(a.intersection, c).points)
     assert not (a & c).is_empty and not (a + b).is_empty
+    assert k.disk_points(0.3, -0.2, 0.52, 16, 2 * math.pi / 16)[0] == k.DONE
+    assert k.sector_points(2.0, 1.0, 2.5, 1.5, 3.0, 0.6, 12, 0.05, 2.5004, True)[0] == k.DONE
+    assert k.sector_points(2.0, 1.0, 2.5, -1.0, 3.0, 4.0, 80, 0.05, 2.5004, False)[0] == k.DONE
+
+
+@settings(max_examples=exact.examples(300))
+@given(adversarial_clouds())
+def test_area_and_bounds_match_the_reference(points):
+    """Area decides when the update stops refining; it must be the reference's to the bit."""
+    from hilloc.geometry.polygon import _signed_area
+
+    poly = reference(ConvexPolygon, points)
+    if len(poly) >= 3:
+        assert bits([(k.signed_area(poly._coords()), 0.0)]) == bits([(_signed_area(poly.points), 0.0)])
+    xs, ys = [p[0] for p in poly.points], [p[1] for p in poly.points]
+    assert bits([k.bounds(poly._coords())[:2], k.bounds(poly._coords())[2:]]) == bits(
+        [(min(xs), min(ys)), (max(xs), max(ys))]
+    )
 
 
 def _run_lab(steps: int) -> list:

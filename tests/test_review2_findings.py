@@ -224,10 +224,14 @@ def test_simplify_outer_raises_on_a_hexagon_of_huge_coordinates():
     _outward_meet's push starts at 4 ulps of the meeting point and quadruples 40 times, the
     point becomes infinite and the exact predicate cannot convert it (hilloc/geometry/
     polygon.py, _outward_meet; predicates._exact_cross_sign). An error is not an outer set."""
-    hexagon = ConvexPolygon([(-8.948851454813147e299, 0.9886866008533072), (-8.827630170397864e299, 0.556173792440811),
-                             (6.208019647654564e299, -0.9914004190181741), (9.698110921996665e299, -0.999221136241631),
-                             (7.199575225060384e299, -0.02025452595998413),
-                             (7.257262124233188e298, 0.7924962563782619)])  # fmt: skip
+    # (Since review 4 the public constructor refuses coordinates beyond 1e150 m; the hexagon is
+    # made internally, as the review found it.)
+    hexagon = ConvexPolygon._wrap(((-8.948851454813147e299, 0.9886866008533072),
+                                   (-8.827630170397864e299, 0.556173792440811),
+                                   (6.208019647654564e299, -0.9914004190181741),
+                                   (9.698110921996665e299, -0.999221136241631),
+                                   (7.199575225060384e299, -0.02025452595998413),
+                                   (7.257262124233188e298, 0.7924962563782619)))  # fmt: skip
     assert len(hexagon) == 6 and exact.is_strictly_convex_ccw(hexagon)
     capped = hexagon.simplify_outer(4)
     assert exact.contains_all(capped, hexagon.points)

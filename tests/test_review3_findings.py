@@ -98,11 +98,27 @@ def test_clip_no_longer_cuts_when_an_edge_vector_squared_overflows():
     there. The kernels give up at 2^450, so this is the reference's behaviour with and without
     them."""
     s = 1e160
-    p = ConvexPolygon([(0.0, 0.0), (s, 0.0), (0.0, s)])
-    q = ConvexPolygon([(0.6 * s, 0.6 * s), (s, 0.6 * s), (0.6 * s, s)])
+    # Fixed twice: edge lengths are scaled where the squares overflow (so such edges cut), and
+    # since review 4 sets beyond 1e150 m are outside hilloc's domain: refused when made, and
+    # intersected outer (an operand) when made internally.
+    try:
+        ConvexPolygon([(0.0, 0.0), (s, 0.0), (0.0, s)])
+    except ValueError as e:
+        assert "1e+150 m" in str(e)
+    else:
+        raise AssertionError("a triangle at 1e160 was made")
+    p = ConvexPolygon._wrap(((0.0, 0.0), (s, 0.0), (0.0, s)))
+    q = ConvexPolygon._wrap(((0.6 * s, 0.6 * s), (s, 0.6 * s), (0.6 * s, s)))
     assert exact.intersection_vertices(p, q) == []  # disjoint, exactly
     with use_kernels(False):
-        assert (p & q).is_empty
+        assert (p & q).is_empty or (p & q) is p or (p & q) is q
+    # the scaled length at the magnitudes it is for: an edge of 1e149 cuts
+    t = 1e149
+    a = ConvexPolygon([(0.0, 0.0), (t, 0.0), (0.0, t)])
+    b = ConvexPolygon([(0.6 * t, 0.6 * t), (t, 0.6 * t), (0.6 * t, t)])
+    for kernels in (True, False):
+        with use_kernels(kernels):
+            assert (a & b).is_empty
 
 
 def test_vertices_of_an_intersection_alias_another_polygons_kernel_array():

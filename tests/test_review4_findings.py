@@ -8,8 +8,6 @@ directions). Crashes are reproduced in a child process.
 
 import math
 import struct
-import subprocess
-import sys
 from fractions import Fraction
 from pathlib import Path
 
@@ -32,100 +30,62 @@ def exact_area(poly: ConvexPolygon) -> Fraction:
     return sum((pts[i][0] * pts[(i + 1) % n][1] - pts[(i + 1) % n][0] * pts[i][1] for i in range(n)), Fraction(0)) / 2
 
 
-# ----- bearing ranges: products of differences overflow above ~1.34e154 ---------------------------
-def test_bearing_range_of_a_point_inside_a_huge_square_is_a_sliver():
-    """Rule 8 (and "at any coordinate scale", docs/soundness.md): a point sensor at the centre of
-    a square of half-width 1.4e154 sees the square in every direction, so the arc must be the
-    whole circle. ``bearing_range`` (kernel, which returns DONE, and reference alike) computes
-    ``rel = atan2(rx*dy - ry*dx, rx*dx + ry*dy)`` on differences of 1.4e154: the products
-    overflow, ``inf - inf`` is NaN, ``atan2`` of NaN is NaN, and ``rel < lo`` / ``rel > hi`` are
-    False for NaN, so those directions are silently skipped (``d2`` is inf as well, so the
-    "sets touch" test cannot fire either). The result is a 2.6e-14 rad arc at pi/4: three of
-    the square's four corners, exactly, lie outside it (soundness; the review-3 fix scaled the
-    clip's edge lengths at this magnitude, not the bearing range)."""
-    s = 1.4e154
-    square = ConvexPolygon([(-s, -s), (s, -s), (s, s), (-s, s)])
-    sensor = ConvexPolygon([(0.0, 0.0)])
-    assert k.bearing_range(sensor._coords(), square._coords())[0] == k.DONE
-    for kernels in (True, False):
-        with use_kernels(kernels):
-            arc = bearing_range(sensor, square)
-        missed = [v for v in square.points if not exact.direction_in_arc(Fraction(v[0]), Fraction(v[1]), arc)]
-        assert not missed, f"kernels={kernels}: {arc} misses the directions to {missed}"
-
-
-# ----- near the float limit: vertex differences overflow -------------------------------------------
-# P is a triangle 2e308 wide (its first edge vector overflows to inf); Q lies inside P exactly.
+# ----- past the domain: products of coordinate differences overflow (found at 1.4e154 and 1e308) ---
+# Fixed by a domain: constructors refuse coordinates and radii beyond MAX_COORDINATE (1e150 m),
+# and the operations that multiply differences answer outer past it (bearing_range the whole
+# circle, intersection an operand) for sets that got there anyway (sums of sets near the limit).
 BIG_P = [(-1e308, 0.0), (1e308, 0.0), (0.0, 1e307)]
 BIG_Q = [(-1e307, 1e306), (1e307, 1e306), (0.0, 5e306)]
 
 
-def test_reference_intersection_is_empty_when_an_edge_vector_overflows():
-    """``polygon._clip`` by P's edge (-1e308, 0) -> (1e308, 0): ex = inf, ``_edge_length`` is
-    NaN (inf / inf in the scaled branch), the normal is NaN and every distance is NaN. Python's
-    ``min(dist)`` and ``max(dist)`` return NaN, both early exits fail, no vertex passes
-    ``d0 >= -tol``, and the clip returns (): ``Q & P`` is empty although Q lies inside P
-    (checked exactly), and so is ``P & P``. The reference, which rules 1-8 prove, is inner
-    here (soundness; docs/soundness.md says rule 3 "holds at any magnitude")."""
-    p, q = ConvexPolygon(BIG_P), ConvexPolygon(BIG_Q)
+def test_coordinates_beyond_the_domain_are_refused_in_one_line():
+    """Found: a point sensor inside a square of half-width 1.4e154 got a 2.6e-14 rad bearing arc
+    (overflowing products, NaN angles silently skipped), and triangles at 1e308 intersected to
+    the empty set (reference) or raised ``cannot convert NaN to integer ratio``. Such sets are
+    now refused when made, with a one-line error naming the value."""
+    s = 1.4e154
+    for make in (lambda: ConvexPolygon([(-s, -s), (s, -s), (s, s), (-s, s)]),
+                 lambda: ConvexPolygon(BIG_P),
+                 lambda: ConvexPolygon.box(0.0, 0.0, 1e300, 1e300),
+                 lambda: ConvexPolygon.disk((0.0, 0.0), 2e150),
+                 lambda: ConvexPolygon.annular_sector((1e151, 0.0), 0.0, 1.0, Arc.from_bounds(0.0, 1.0))):  # fmt: skip
+        try:
+            make()
+        except ValueError as e:
+            assert "1e+150 m" in str(e) and "\n" not in str(e)
+        else:
+            raise AssertionError("a set beyond the domain was made")
+
+
+def test_bearing_range_of_sets_past_the_domain_is_the_whole_circle():
+    """The 1.4e154 square of the finding, made internally (as a sum of sets near the limit
+    could be): the bearing range is the whole circle, with and without kernels (outer)."""
+    s = 1.4e154
+    square = ConvexPolygon._wrap(((-s, -s), (s, -s), (s, s), (-s, s)))
+    sensor = ConvexPolygon._wrap(((0.0, 0.0),))
+    for kernels in (True, False):
+        with use_kernels(kernels):
+            arc = bearing_range(sensor, square)
+        missed = [v for v in square.points if not exact.direction_in_arc(Fraction(v[0]), Fraction(v[1]), arc)]
+        assert arc.is_full and not missed
+
+
+def test_intersection_past_the_domain_is_an_operand_and_never_raises():
+    """The 1e308 triangles of the finding, made internally: ``Q & P`` contains Q (which lies in
+    P, exactly) and ``P & P`` contains P, with and without kernels, and nothing raises."""
+    p, q = ConvexPolygon._wrap(tuple(BIG_P)), ConvexPolygon._wrap(tuple(BIG_Q))
     assert exact.contains_all(p, q.points)
-    with use_kernels(False):
-        assert exact.contains_all(q & p, q.points), "the reference's Q & P misses Q, which lies in P"
-        assert exact.contains_all(p & p, p.points), "the reference's P & P misses P"
+    for kernels in (True, False):
+        with use_kernels(kernels):
+            assert exact.contains_all(q & p, q.points)
+            assert exact.contains_all(p & p, p.points)
 
 
-def test_kernel_returns_done_but_not_the_references_vertices_near_the_float_limit():
-    """The claim of rule 10 and of the module docs: a kernel result is the reference's, bit for
-    bit, and "a coordinate outside [2^-450, 2^450] (zero aside) makes a kernel give up". Here
-    the coordinates are at 1e308, yet ``_kernels.intersection`` returns DONE: its loop ignores
-    NaN distances (``lowest`` stays inf, so ``lowest >= -tol`` returns the subject), where the
-    reference's ``min`` returns NaN and the reference clips everything away. Kernel: Q; reference:
-    the empty set. Same float operations, different NaN semantics of ``min``/``max``."""
-    p, q = ConvexPolygon(BIG_P), ConvexPolygon(BIG_Q)
-    status, got = k.intersection(q._coords(), p._coords())
-    assert status == k.DONE
-    with use_kernels(False):
-        want = (q & p).points
-    assert bits(got.tolist()) == bits(want)
-
-
-def test_a_coordinate_outside_the_exact_range_does_not_make_a_kernel_give_up():
-    """``_kernels``' module doc (and rule 10, polygon.py's module doc): "a coordinate outside
-    [2^-450, 2^450] (zero aside) makes a kernel give up (status GIVE_UP) and the caller runs the
-    reference instead". A kernel gives up only when such a coordinate reaches an undecided exact
-    predicate: the bearing range of two squares at 1e300 and the intersection of the triangles
-    at 1e308 above run to DONE, on float operations (overflowing products, NaN) that the proofs
-    never consider (cosmetic as a statement; it is what lets the findings above through)."""
-    a = ConvexPolygon([(0.0, 0.0), (1e300, 0.0), (1e300, 1e300), (0.0, 1e300)])
-    c = ConvexPolygon([(2e299, 2e299), (4e299, 2e299), (4e299, 4e299), (2e299, 4e299)])
-    assert not k._in_range(1e300) and not k._in_range(1e308)
-    statuses = {
-        "bearing_range at 1e300": k.bearing_range(a._coords(), c._coords())[0],
-        "intersection at 1e308": k.intersection(ConvexPolygon(BIG_Q)._coords(), ConvexPolygon(BIG_P)._coords())[0],
-    }
-    assert all(status == k.GIVE_UP for status in statuses.values()), f"DONE (0) outside the range: {statuses}"
-
-
-def test_intersection_and_sum_near_the_float_limit_raise_instead_of_reporting():
-    """Crash (brief: "never crash"): with the kernels on (the default), ``P & Q`` raises
-    ``ValueError: cannot convert NaN to integer ratio`` (the kernel gives up on the NaN crossing
-    point, the reference's exact predicate is handed NaN) and ``P + P`` raises ``OverflowError:
-    cannot convert Infinity to integer ratio`` (the vertex sums overflow to inf). Run in a child
-    process; it must exit 0."""
-    script = (
-        "from hilloc.geometry import ConvexPolygon\n"
-        f"p = ConvexPolygon({BIG_P!r}); q = ConvexPolygon({BIG_Q!r})\n"
-        "failures = []\n"
-        "for name, op in (('P & Q', lambda: p & q), ('P + P', lambda: p + p)):\n"
-        "    try:\n"
-        "        op()\n"
-        "    except Exception as e:\n"
-        "        failures.append(f'{name}: {type(e).__name__}: {e}')\n"
-        "print('; '.join(failures))\n"
-        "raise SystemExit(3 if failures else 0)\n"
-    )
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, cwd=ROOT)
-    assert done.returncode == 0, f"child exited {done.returncode}: {done.stdout.strip()} {done.stderr.strip()[-300:]}"
+def test_the_kernels_doc_says_when_they_give_up():
+    """Found: the docs said a coordinate outside [2^-450, 2^450] makes a kernel give up; it does
+    so only when an exact predicate that the filter cannot decide meets one."""
+    doc = " ".join(k.__doc__.split())
+    assert "an exact predicate that the filter cannot decide" in doc and "gives up" in doc
 
 
 # ----- sectors past a half-turn: widened for inner points that are no longer there -----------------

@@ -6,10 +6,13 @@ order on (N, 2) float64 arrays, so they return the same vertices (the tests comp
 random and adversarial inputs). The exact predicates are the same too: the float filter,
 then, where it cannot decide, the exact sign of the determinant, here as the sum of its
 products in floating-point expansions (Dekker's product, Shewchuk's Grow-Expansion) instead
-of integers. Expansions are exact only away from overflow and underflow, so a coordinate
-outside [2^-450, 2^450] (zero aside) makes a kernel give up (status ``GIVE_UP``) and the
-caller runs the reference instead. No fast-math: numba keeps IEEE semantics and does not
-contract products into fused multiply-adds. numba does not check array bounds: every
+of integers. Expansions are exact only away from overflow and underflow: when an exact
+predicate that the filter cannot decide meets a coordinate outside [2^-450, 2^450] (zero
+aside), the kernel gives up (status ``GIVE_UP``) and the caller runs the reference instead.
+Coordinates beyond ``polygon.MAX_COORDINATE`` (1e150 m) are refused by the constructors,
+and intersection and bearing range answer outer past it before any kernel runs. No
+fast-math: numba keeps IEEE semantics and does not contract products into fused
+multiply-adds. numba does not check array bounds: every
 work array is sized for the worst case of its loop (noted where it is allocated), which the
 review-3 findings (``tests/test_review3_findings.py``) check with crafted inputs.
 

@@ -50,6 +50,10 @@ GUARD = 1e-9
 #: 1, against the ~4 ulps of rounding in ``centre + radius * cos(angle)``.
 GUARD_REL = 64 * 2.0**-53
 _EPS = 2.0**-53
+#: hilloc's domain: coordinates and radii up to this many metres. Past it, products of
+#: coordinate differences could overflow; constructors refuse larger values, and the operations
+#: that multiply differences answer outer past it (the whole circle, an operand).
+MAX_COORDINATE = 1e150
 
 Point = tuple[float, float]
 
@@ -95,8 +99,8 @@ class ConvexPolygon:
             vertices = vertices.reshape(-1, 2).tolist()
         pts = [(float(x), float(y)) for x, y in vertices]
         for x, y in pts:
-            if not (math.isfinite(x) and math.isfinite(y)):
-                raise ValueError(f"ConvexPolygon needs finite coordinates, got ({x}, {y})")
+            if not (abs(x) <= MAX_COORDINATE and abs(y) <= MAX_COORDINATE):
+                raise ValueError(f"ConvexPolygon needs finite coordinates within {MAX_COORDINATE:g} m, got ({x}, {y})")
         self._tuple: tuple[Point, ...] | None = _convex_hull(pts)
         self._xy: np.ndarray | None = None
         self._area: float | None = None
@@ -151,6 +155,7 @@ class ConvexPolygon:
         if not (xmin <= xmax and ymin <= ymax):
             raise ValueError(f"box needs xmin <= xmax and ymin <= ymax, got {xmin, ymin, xmax, ymax}")
         xmin, ymin, xmax, ymax = float(xmin), float(ymin), float(xmax), float(ymax)
+        _check_domain("box", max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)))
         g = guard(max(abs(xmin), abs(xmax), abs(ymin), abs(ymax)))
         x0, y0 = _down(xmin - g), _down(ymin - g)
         x1, y1 = _up(xmax + g), _up(ymax + g)
@@ -169,6 +174,7 @@ class ConvexPolygon:
         if n_vertices < 3:
             raise ValueError(f"disk needs at least 3 vertices, got {n_vertices}")
         cx, cy = float(centre[0]), float(centre[1])
+        _check_domain("disk", max(abs(cx), abs(cy), radius))
         g = guard(abs(cx) + abs(cy) + radius)
         r = (radius + g) / math.cos(math.pi / n_vertices) * (1 + 4 * _EPS)
         step = TWO_PI / n_vertices
@@ -198,11 +204,16 @@ class ConvexPolygon:
         half-turn the outer arc's chord passes beyond the centre and the whole annular sector
         lies in the hull of the outer points (a point at radius r <= r_max in a direction of the
         arc projects on the gap's bisector to at most r cos(pi - w/2), the chord's distance at
-        r = r_max), so no inner points are needed.
+        r = r_max), so no inner points are needed, and an annular sector wider than a half-turn
+        gets the circular sector's polygon (its exact apex spares the wide angular widening that
+        a small r_min would need).
         """
         if not (r_max >= 0 and r_max >= r_min):
             raise ValueError(f"annular_sector needs 0 <= r_max and r_min <= r_max, got {r_min}, {r_max}")
         cx, cy = float(centre[0]), float(centre[1])
+        _check_domain("annular_sector", max(abs(cx), abs(cy), r_max))
+        if angles.width > math.pi:
+            r_min = min(r_min, 0.0)
         scale = abs(cx) + abs(cy) + r_max
         g = guard(scale)
         # A vertex at distance r from the centre is placed to ~4 ulps of the scale: its
@@ -353,6 +364,8 @@ class ConvexPolygon:
     def intersection(self, other: ConvexPolygon) -> ConvexPolygon:
         """P & Q, an outer polygon: the larger clipped by each edge line of the smaller
         (Sutherland-Hodgman), each clip outer as the module doc says."""
+        if self._scale() > MAX_COORDINATE or other._scale() > MAX_COORDINATE:
+            return self if len(self) <= len(other) else other  # outside the domain: an operand, outer
         if _use_kernels and len(self) >= 3 and len(other) >= 3:
             status, xy = _k.intersection(self._coords(), other._coords())
             if status == _k.DONE:
@@ -527,6 +540,8 @@ def bearing_range(origin_set: ConvexPolygon, target_set: ConvexPolygon) -> Arc:
     """
     if origin_set.is_empty or target_set.is_empty:
         raise ValueError("bearing_range of an empty set")
+    if origin_set._scale() + target_set._scale() > MAX_COORDINATE:
+        return FULL_CIRCLE  # outside the domain, where products of differences could overflow
     if _use_kernels:
         status, full, start, end = _k.bearing_range(origin_set._coords(), target_set._coords())
         if status == _k.DONE:
@@ -764,6 +779,11 @@ def _outward_crossing(u: Point, w: Point, t: float, a: Point, b: Point) -> Point
             return (px, py) if orient(a[0], a[1], b[0], b[1], px, py) < 0 else None
         step *= 4.0
     return None
+
+
+def _check_domain(name: str, magnitude: float) -> None:
+    if not magnitude <= MAX_COORDINATE:
+        raise ValueError(f"{name} needs coordinates and radii within {MAX_COORDINATE:g} m, got {magnitude}")
 
 
 def _edge_length(ex: float, ey: float) -> float:
