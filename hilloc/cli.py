@@ -68,9 +68,10 @@ def _live(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.config import ConfigError
-    from hilloc.live.service import SessionNameError, run_live, session_paths
+    from hilloc.live.service import SessionNameError, check_estimators, run_live, session_paths
 
     try:
+        estimators = _estimator_names(args)
         recordings = Path(args.recordings or default_path("recordings"))
         if recordings.exists() and not recordings.is_dir():
             raise ConfigError(f"--recordings {recordings}: a file, expected a folder for the session's files")
@@ -93,7 +94,8 @@ def _live(args: argparse.Namespace) -> int:
                               "with the endpoints of the nodes (or try --sim)")  # fmt: skip
         if args.session:
             session_paths(recordings, args.session)  # refused before any device is opened
-    except (ConfigError, SessionNameError) as e:
+        check_estimators(hardware, estimators)
+    except (ConfigError, SessionNameError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
     from hilloc.transport.zenoh_bus import TransportError
@@ -107,7 +109,7 @@ def _live(args: argparse.Namespace) -> int:
             transport=args.transport,
             summary_json=Path(args.summary_json) if args.summary_json else None, sim_rotation_hz=args.sim_rotation_hz,
             log_part_bytes=int(args.log_part_mb * 2**20), rrd_part_s=60 * args.rrd_part_minutes,
-            viewer_url=args.viewer_url,
+            viewer_url=args.viewer_url, estimators=estimators,
         )  # fmt: skip
     except TransportError as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -171,9 +173,11 @@ def _replay(args: argparse.Namespace) -> int:
             return 2
     out = Path(args.out) if args.out else logs[0].with_name(logs[0].stem + "-replay.rrd")
     try:
+        estimators = _estimator_names(args)
         replay(logs if len(logs) > 1 else logs[0], out, args.hardware, args.calibration, out=sys.stdout,
                out_log=Path(args.out_log) if args.out_log else None,
-               summary_json=Path(args.summary_json) if args.summary_json else None)  # fmt: skip
+               summary_json=Path(args.summary_json) if args.summary_json else None,
+               estimators=estimators)  # fmt: skip
     except (ConfigError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -407,6 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--summary-json", default=None, metavar="FILE",
                       help='write {"steps", "checked", "contained", "set_age_ms": {"median", "p99"}, '
                            '"step_ms": {"median", "p99"}, "dropped": {...}} to FILE at the end')  # fmt: skip
+    _estimators_option(live)
     live.set_defaults(handler=_live)
 
     node = commands.add_parser(
@@ -455,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write a raw log: the input's channels and the recomputed /estimate/step")  # fmt: skip
     rep.add_argument("--summary-json", default=None, metavar="FILE",
                      help="write the summary as JSON (keys in docs/recording-format.md)")  # fmt: skip
+    _estimators_option(rep)
     rep.set_defaults(handler=_replay)
 
     cal = commands.add_parser(
@@ -555,6 +561,23 @@ def build_parser() -> argparse.ArgumentParser:
     locate.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     locate.set_defaults(handler=_locate)
     return parser
+
+
+def _estimators_option(parser: argparse.ArgumentParser) -> None:
+    """``--estimators polytope,ellipsoid,ekf`` (hilloc/live/comparison.py)."""
+    parser.add_argument(
+        "--estimators", default=None, metavar="NAMES",
+        help="comma-separated, from polytope, ellipsoid, ekf (default: polytope): run them side by side on the "
+        "same detections, each with its own sets in Rerun, containment line in the summary and entry under "
+        '"estimators" in --summary-json. The polytope always runs: its sets choose the sweep windows',
+    )  # fmt: skip
+
+
+def _estimator_names(args: argparse.Namespace) -> tuple[str, ...] | None:
+    """The parsed --estimators (None when not given); ValueError with a one-line message."""
+    from hilloc.live.comparison import parse_estimators
+
+    return None if args.estimators is None else parse_estimators(args.estimators)
 
 
 def _positive_float(text: str) -> float:

@@ -111,19 +111,43 @@ class _Scalar:
 
 
 def lidar_data(lidar: LidarPose, det: Detection, ellipsoid: Ellipsoid) -> list[tuple[float, _Scalar]] | None:
-    """The detection's range and bearing as scalar data with sound bounds, or None when the
-    lidar is not clear of the ellipsoid (no Hessian bound)."""
+    """The detection's range and bearing as scalar data with sound bounds about the marker
+    *now*, or None when the lidar is not clear of the ellipsoid (no Hessian bound).
+
+    ``det.motion_slack_m`` = s: the marker may have moved by s since the detection (the live
+    loop folds detections at their own time): the range bound grows by s, the bearing bound by
+    asin(s / rho), rho a lower bound on the lidar-marker distance at the detection's time
+    (docs/ellipsoidal.md, claim 8). Too close for that bound, the bearing is left out."""
     r_min = _least_distance(ellipsoid, (lidar.x_m, lidar.y_m)) * (1 - 1e-12)
     if r_min <= 0:
         return None
     u = math.sqrt(2.0) * lidar.position_uncertainty_m
     if u >= r_min:
         return None
-    e_a = lidar.bearing_bound_rad + lidar.heading_uncertainty_rad + math.asin(u / r_min)
-    data = [(det.bearing_rad, _Scalar(lidar, "bearing", e_a * (1 + 1e-12), 1.0 / (r_min * r_min)))]
+    s = det.motion_slack_m
+    data = []
+    turn = _slack_turn(det, lidar.range_bound_m, r_min - u, s)
+    if turn is not None:
+        e_a = lidar.bearing_bound_rad + lidar.heading_uncertainty_rad + math.asin(u / r_min) + turn
+        data.append((det.bearing_rad, _Scalar(lidar, "bearing", e_a * (1 + 1e-12), 1.0 / (r_min * r_min))))
     if det.range_m is not None:
-        data.insert(0, (det.range_m, _Scalar(lidar, "range", (lidar.range_bound_m + u) * (1 + 1e-12), 1.0 / r_min)))
+        data.insert(0, (det.range_m, _Scalar(lidar, "range", (lidar.range_bound_m + u + s) * (1 + 1e-12), 1.0 / r_min)))
     return data
+
+
+def _slack_turn(det: Detection, range_bound_m: float, nearest_now_m: float, slack_m: float) -> float | None:
+    """asin(s / rho): how far the direction to a marker that moved by s can turn, rho a lower
+    bound on the distance at the detection's time (the measured range less its bound, or the
+    least distance now less s); None when rho <= s (no bound). 0 without slack."""
+    if slack_m == 0.0:
+        return 0.0
+    rho = nearest_now_m - slack_m
+    if det.range_m is not None:
+        rho = max(rho, det.range_m - range_bound_m)
+    rho *= 1 - 1e-12
+    if rho <= slack_m:
+        return None
+    return math.asin(min(1.0, slack_m / rho)) * (1 + 1e-12)
 
 
 def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
@@ -131,10 +155,11 @@ def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
 
     Centre m at the measured range along the measured bearing; over the sector
     |p - m|^2 = rho^2 + r^2 - 2 rho r cos(dphi) is largest at rho = r +- e_r and |dphi| = e_a
-    (e_a < pi / 2). The lidar's pose uncertainty widens e_a by u_phi and the radius by sqrt(2) u_xy.
-    Angle-only detections are cut at 10 m.
+    (|dphi| <= pi). The lidar's pose uncertainty widens e_a by u_phi and the radius by sqrt(2) u_xy;
+    a marker that may have moved by ``det.motion_slack_m`` since widens it by that. Angle-only
+    detections are cut at 10 m.
     """
-    e_a = min(lidar.bearing_bound_rad + lidar.heading_uncertainty_rad, math.pi / 2)
+    e_a = min(lidar.bearing_bound_rad + lidar.heading_uncertainty_rad, math.pi)
     r = det.range_m if det.range_m is not None else 5.0
     e_r = lidar.range_bound_m if det.range_m is not None else 5.0
     direction = lidar.heading_rad + det.bearing_rad
@@ -142,7 +167,7 @@ def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
     reach = max(
         math.sqrt(max(rho * rho + r * r - 2 * rho * r * math.cos(e_a), 0.0)) for rho in (max(r - e_r, 0), r + e_r)
     )
-    radius = (reach + math.sqrt(2.0) * lidar.position_uncertainty_m) * (1 + 1e-9) + 1e-12
+    radius = (reach + math.sqrt(2.0) * lidar.position_uncertainty_m + det.motion_slack_m) * (1 + 1e-9) + 1e-12
     return Ellipsoid(centre, np.eye(2) * radius * radius)
 
 
@@ -357,9 +382,12 @@ class EkfLabLocalizer:
 
 
 def _plain_data(lidar: LidarPose, det: Detection) -> list[tuple[float, _Scalar]]:
-    data = [(det.bearing_rad, _Scalar(lidar, "bearing", lidar.bearing_bound_rad, 0.0))]
+    """The EKF's data: the calibrated bounds, widened for the motion slack as the set filter's."""
+    s = det.motion_slack_m
+    turn = _slack_turn(det, lidar.range_bound_m, 0.0, s)
+    data = [] if turn is None else [(det.bearing_rad, _Scalar(lidar, "bearing", lidar.bearing_bound_rad + turn, 0.0))]
     if det.range_m is not None:
-        data.insert(0, (det.range_m, _Scalar(lidar, "range", lidar.range_bound_m, 0.0)))
+        data.insert(0, (det.range_m, _Scalar(lidar, "range", lidar.range_bound_m + s, 0.0)))
     return data
 
 

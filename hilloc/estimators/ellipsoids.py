@@ -93,7 +93,9 @@ class Ellipsoid:
         q = self.normalized_distance(point)
         if math.isfinite(q) and abs(q - 1.0) > _EXACT_BAND:
             return q < 1.0
-        return exact_quadratic_form(self.shape, np.asarray(point, dtype=float).reshape(-1) - self.center) <= 1
+        point = np.asarray(point, dtype=float).reshape(-1)
+        return exact_quadratic_form(self.shape, [Fraction(x) - Fraction(c) for x, c in zip(point, self.center,
+                                                                                           strict=True)]) <= 1
 
     def outline(self, samples: int = 64) -> np.ndarray:
         """Points (samples + 1, 2) on the boundary of a 2-D ellipsoid, closed (for drawing)."""
@@ -107,10 +109,13 @@ class Ellipsoid:
         return Ellipsoid(self.center + other.center, minkowski_outer([self.shape, other.shape]))
 
 
-def exact_quadratic_form(shape: np.ndarray, d: np.ndarray) -> Fraction:
-    """d^T shape^{-1} d exactly, from the float entries (Gaussian elimination over Q)."""
+def exact_quadratic_form(shape: np.ndarray, d) -> Fraction:
+    """d^T shape^{-1} d exactly, from the float entries of the shape and d's entries (floats or
+    Fractions; a difference of points should be passed exact, not rounded; Gaussian
+    elimination over Q)."""
     n = len(d)
-    a = [[Fraction(float(shape[i, j])) for j in range(n)] + [Fraction(float(d[i]))] for i in range(n)]
+    d = [Fraction(x) for x in d]
+    a = [[Fraction(float(shape[i, j])) for j in range(n)] + [d[i]] for i in range(n)]
     for col in range(n):
         pivot = next((r for r in range(col, n) if a[r][col] != 0), None)
         if pivot is None:
@@ -123,7 +128,7 @@ def exact_quadratic_form(shape: np.ndarray, d: np.ndarray) -> Fraction:
     y = [Fraction(0)] * n
     for i in reversed(range(n)):
         y[i] = (a[i][n] - sum(a[i][j] * y[j] for j in range(i + 1, n))) / a[i][i]
-    return sum((Fraction(float(d[i])) * y[i] for i in range(n)), Fraction(0))
+    return sum((d[i] * y[i] for i in range(n)), Fraction(0))
 
 
 def minkowski_outer(shapes: list[np.ndarray]) -> np.ndarray:

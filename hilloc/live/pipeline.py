@@ -48,6 +48,7 @@ last scan but one allows (Kieffer et al. 2000's q-relaxed set inversion,
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 from hilloc.config import Calibration, Hardware
@@ -194,6 +195,9 @@ class LabPipeline:
         self.outside_sector = 0
         self.sweep_breaks = 0  # passes cut by a break in a lidar's samples (not folded in)
         self.empty_events: list[StepStatus] = []
+        #: Called with (lidar index, the batch's time, its detections with their motion slack)
+        #: for every batch folded: other estimators take the same data (hilloc/live/comparison.py).
+        self.fold_listeners: list[Callable[[int, float, list[Detection]], None]] = []
         self._sweeps = {h.lidar_id: _Sweep(SweepDetector(h.lidar_id, self.backgrounds[h.lidar_id], self.detector))
                         for h in hardware.lidars}  # fmt: skip
 
@@ -315,6 +319,8 @@ class LabPipeline:
             for d in detections
         ]}  # fmt: skip
         self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])
+        for listener in self.fold_listeners:
+            listener(index, t, measurement[index])
         late_by = 0.0
         if self.time_s is None:
             self.time_s = t

@@ -5,7 +5,10 @@ pose, position uncertainty set, heading), ``world/lidars/<id>/scan`` and ``/dete
 ``world/robot/marker_set``, ``world/robot/body_set``, ``world/robot/truth`` (the
 OptiTrack disk) and ``/trail``; time series under ``plots/`` (containment 0/1, set areas,
 boundary distance, per-step latency, device rates); ``events`` (a text log of empty sets
-and device events, lidars named by their id).
+and device events, lidars named by their id). With ``--estimators``, each other estimator has
+its own tree: ``world/estimators/<name>/set`` (its ellipse, in its own colour),
+``plots/estimators/<name>/containment``, ``/area`` and ``/step_ms`` (the polytope's step time
+too), shown in the same plots as the polytope's, named in their legends.
 
 Views are Rerun's 2-D views, which are orthographic but draw +y down: ``world`` carries a
 transform that mirrors y, so the lab's axes (x right, y up) and counter-clockwise angles
@@ -56,6 +59,9 @@ FOLLOW_HALF_WIDTH_M = 0.45
 GREY, WHITE = [130, 130, 130], [245, 245, 245]
 MARKER_GREEN, EMPTY_RED, BODY_BLUE = [40, 210, 90], [235, 50, 50], [70, 150, 255]
 LIDAR_ORANGE, SCAN_BLUE, DETECTION_PINK = [255, 165, 0], [110, 150, 220], [255, 60, 200]
+#: Each estimator's colour (the polytope's is the marker set's green).
+ESTIMATOR_COLOURS = {"polytope": MARKER_GREEN, "ellipsoid": [255, 205, 40], "ekf": [200, 110, 255]}
+ESTIMATOR_NAMES = {"polytope": "polytope marker set", "ellipsoid": "ellipsoidal filter", "ekf": "EKF 99 % ellipse"}
 DOT = rr.Radius.ui_points(5.0)  # the same size on screen at every zoom (map and close-up)
 
 
@@ -97,8 +103,10 @@ class RerunSink:
         trail_length: int = 600,
         part_s: float = RRD_PART_S,
         clock=time.monotonic,
+        estimators: tuple[str, ...] = (),
     ) -> None:
         self.rrd_path = Path(rrd_path)
+        self.estimators = tuple(estimators)
         self.hardware = hardware
         self.calibration = calibration
         self.lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
@@ -134,11 +142,11 @@ class RerunSink:
                 self.warning = f"no Rerun viewer at {url} ({why}); recording to {self.rrd_path} only"
         self._part_started = clock()
         self.rec.set_sinks(*sinks)
-        self.rec.send_blueprint(self.blueprint(hardware))
+        self.rec.send_blueprint(self.blueprint(hardware, self.estimators))
         self._static()
 
     @staticmethod
-    def blueprint(hardware: Hardware) -> rrb.Blueprint:
+    def blueprint(hardware: Hardware, estimators: tuple[str, ...] = ()) -> rrb.Blueprint:
         field = np.asarray(hardware.field_polygon)
         margin = 0.6
         (x0, y0), (x1, y1) = field.min(axis=0) - margin, field.max(axis=0) + margin
@@ -154,6 +162,18 @@ class RerunSink:
             text_log_columns=[enc.TextLogColumn("LogLevel"), enc.TextLogColumn("Body"),
                               enc.TextLogColumn("EntityPath", visible=False)],
         )
+        sides = [n for n in estimators if n != "polytope"]
+
+        def plots(kind: str, polytope: str) -> dict:
+            """A plot of the polytope's series and each other estimator's of that kind."""
+            if not sides:
+                return {"origin": polytope}
+            others = [f"/plots/estimators/{n}/{kind}" for n in sides]
+            return {"origin": "/plots", "contents": [f"{polytope}/**", *others]}
+
+        step_time = [rrb.TimeSeriesView(name="estimator step time (ms)", origin="/plots/estimators",
+                                        contents=[f"/plots/estimators/{n}/step_ms" for n in estimators],
+                                        plot_legend=plot)] if estimators else []  # fmt: skip
         return rrb.Blueprint(
             rrb.Horizontal(
                 rrb.Vertical(
@@ -168,15 +188,17 @@ class RerunSink:
                                       origin="/world/robot/follow", contents=["/world/**"],
                                       visual_bounds=follow_bounds),
                     rrb.Grid(
-                        rrb.TimeSeriesView(name="truth inside the set? (1 = yes)", origin="/plots/containment",
+                        rrb.TimeSeriesView(name="truth inside the set? (1 = yes)", **plots("containment",
+                                                                                             "/plots/containment"),
                                            axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)), plot_legend=plot),
-                        rrb.TimeSeriesView(name="set area (cm²)", origin="/plots/area", plot_legend=plot),
+                        rrb.TimeSeriesView(name="set area (cm²)", **plots("area", "/plots/area"), plot_legend=plot),
                         rrb.TimeSeriesView(name="latency scan -> sets (ms)", origin="/plots/latency",
                                            plot_legend=plot),
                         rrb.TimeSeriesView(name="lidar scans/s", origin="/plots/rates/lidars", plot_legend=plot,
                                            axis_y=rrb.ScalarAxis(range=(0.0, 15.0))),
                         rrb.TimeSeriesView(name="OptiTrack frames/s", origin="/plots/rates/optitrack",
                                            plot_legend=plot, axis_y=rrb.ScalarAxis(range=(0.0, 260.0))),
+                        *step_time,
                         grid_columns=3,
                     ),
                     row_shares=[3, 2],
@@ -208,10 +230,33 @@ class RerunSink:
         w = FOLLOW_HALF_WIDTH_M
         names = ["marker set (bar inside)", "robot set (body inside)", "robot, OptiTrack", "detections", "scan points"]
         colours = [MARKER_GREEN, BODY_BLUE, WHITE, DETECTION_PINK, SCAN_BLUE]
+        for name in self.estimators:
+            if name != "polytope":
+                names.append(f"{ESTIMATOR_NAMES[name]} (marker)")
+                colours.append(ESTIMATOR_COLOURS[name])
         ys = -w + 0.05 + 0.06 * np.arange(len(names))  # the follow frame mirrors y: -w is the top
         log("world/robot/follow/legend", rr.Points2D(np.column_stack((np.full(len(names), -w + 0.04), ys)),
                                                      colors=colours, radii=DOT, labels=names,
                                                      draw_order=60), static=True)  # fmt: skip
+
+        self._series_names()
+
+    def _series_names(self) -> None:
+        """Each estimator's series named and coloured as its set (for the plots' legends)."""
+        if not self.estimators:
+            return
+        log = self.rec.log
+        for name in self.estimators:
+            colour, label = ESTIMATOR_COLOURS[name], ESTIMATOR_NAMES[name]
+            kinds = ("step_ms",) if name == "polytope" else ("containment", "area", "step_ms")
+            for kind in kinds:
+                log(f"plots/estimators/{name}/{kind}", rr.SeriesLines(colors=[colour], names=[label]), static=True)
+        log("plots/containment/marker", rr.SeriesLines(colors=[MARKER_GREEN], names=["polytope marker set"]),
+            static=True)  # fmt: skip
+        log("plots/containment/body", rr.SeriesLines(colors=[BODY_BLUE], names=["polytope robot set"]), static=True)
+        log("plots/area/marker_set", rr.SeriesLines(colors=[MARKER_GREEN], names=["polytope marker set"]),
+            static=True)  # fmt: skip
+        log("plots/area/robot_set", rr.SeriesLines(colors=[BODY_BLUE], names=["polytope robot set"]), static=True)
 
     def _next_part(self) -> None:
         """Finish the current .rrd and go on in a new one once it covers ``part_s``."""
@@ -225,7 +270,7 @@ class RerunSink:
             sinks.append(rr.GrpcSink(self.viewer_url))
         self.rec.set_sinks(*sinks)
         # Each part stands alone: the layout (not made active: a viewer keeps the user's) and the scene.
-        self.rec.send_blueprint(self.blueprint(self.hardware), make_active=False)
+        self.rec.send_blueprint(self.blueprint(self.hardware, self.estimators), make_active=False)
         self._static()
 
     def _time(self, time_s: float, step: int | None = None) -> None:
@@ -301,6 +346,33 @@ class RerunSink:
         log("plots/containment/marker", rr.Scalars([float(check.marker_inside)]))
         log("plots/containment/body", rr.Scalars([float(check.body_inside)]))
         log("plots/boundary_distance", rr.Scalars([check.boundary_distance_m]))
+
+    def side_step(self, result: StepResult, steps, polytope_step_s: float) -> None:
+        """The other estimators' sets after a pipeline step (``hilloc.live.comparison``)."""
+        if not self.enabled:
+            return
+        self._time(result.time_s, result.step)
+        log = self.rec.log
+        if "polytope" in self.estimators:
+            log("plots/estimators/polytope/step_ms", rr.Scalars([1000 * polytope_step_s]))
+        for s in steps:
+            log(f"world/estimators/{s.name}/set",
+                rr.LineStrips2D([s.ellipse.outline(64)], colors=[ESTIMATOR_COLOURS[s.name]],
+                                radii=rr.Radius.ui_points(2.0), labels=[ESTIMATOR_NAMES[s.name]], show_labels=False,
+                                draw_order=47))  # fmt: skip
+            log(f"plots/estimators/{s.name}/area", rr.Scalars([1e4 * s.ellipse.volume_2d()]))
+            log(f"plots/estimators/{s.name}/step_ms", rr.Scalars([1000 * s.step_s]))
+            if not s.ok:
+                cause = name_lidars(s.cause or "fault", self.lidar_ids)
+                self.event(f"{ESTIMATOR_NAMES[s.name]}: step {s.step}: {cause}; batch dropped, prediction kept",
+                           "WARN")  # fmt: skip
+
+    def side_check(self, result: StepResult, step, inside: bool) -> None:
+        """Another estimator's containment at a step (when the ground truth decides it)."""
+        if not self.enabled:
+            return
+        self._time(result.time_s, result.step)
+        self.rec.log(f"plots/estimators/{step.name}/containment", rr.Scalars([float(inside)]))
 
     def rates(self, time_s: float, rates: Mapping[str, float]) -> None:
         """Per-second rates (scans/s of each lidar, OptiTrack frames/s, sink drops/s)."""

@@ -101,6 +101,9 @@ class Summary:
     log_parts: list[Path] = field(default_factory=list)
     viewer_warning: str | None = None
     interrupted: str | None = None  # "SIGTERM", "Ctrl-C" when the run was stopped early
+    #: with --estimators: each estimator's figures (hilloc/live/comparison.py) and summary line
+    estimators: dict[str, dict] | None = None
+    estimator_lines: list[str] = field(default_factory=list)
 
     def lines(self) -> list[str]:
         out = [
@@ -112,6 +115,7 @@ class Summary:
             *self.truth_lines,
             f"empty sets {self.empty_sets}, re-initialisations {self.reinitializations}; late detections folded in "
             f"{self.late_updates}, too late {self.too_late}; sink drops {self.sink_drops}",
+            *self.estimator_lines,
         ]
         if self.latencies_s:
             lat = np.array(self.latencies_s) * 1000
@@ -145,6 +149,7 @@ class Summary:
             "area_m2": {"mean": _number(np.mean(areas)), "median": _number(np.median(areas)),
                         "p95": _number(np.percentile(areas, 95))},
             "dropped": dict(self.sink_drops),
+            **({"estimators": self.estimators} if self.estimators is not None else {}),
         }  # fmt: skip
 
     def live_json(self) -> dict:
@@ -155,6 +160,7 @@ class Summary:
             "steps": shared["steps"], "checked": shared["checked"], "contained": shared["contained"],
             "set_age_ms": _quantiles_ms(self.set_ages_s), "step_ms": _quantiles_ms(self.step_times_s),
             "dropped": shared["dropped"],
+            **({"estimators": self.estimators} if self.estimators is not None else {}),
         }  # fmt: skip
 
 
@@ -226,7 +232,8 @@ def step_message(result: StepResult) -> dict:
 class Session:
     """Pipeline + truth + sinks, fed frame by frame (live or replay). ``keep_steps``: keep
     every step's message in ``steps`` (replay compares them; a live run does not keep them).
-    ``offline``: the sinks apply back-pressure instead of dropping (replay)."""
+    ``offline``: the sinks apply back-pressure instead of dropping (replay). ``estimators``:
+    run these side by side on the pipeline's detections (``hilloc.live.comparison``)."""
 
     def __init__(
         self,
@@ -241,6 +248,7 @@ class Session:
         rrd_part_s: float | None = None,
         offline: bool = False,
         viewer_url: str | None = None,
+        estimators: tuple[str, ...] | None = None,
     ) -> None:
         from hilloc.live.rerun_sink import RRD_PART_S, RerunSink  # rerun is heavy: imported where used
 
@@ -248,8 +256,10 @@ class Session:
         self.max_speed_mps = calibration.max_speed_mps
         self.pipeline = LabPipeline(hardware, calibration, detector)
         self.truth = GroundTruth(hardware.natnet.robot_body)
+        self.estimators = estimators
+        self.side = self._side_estimators(estimators, hardware, calibration) if estimators else None
         self.rerun = RerunSink(session, rrd_path, hardware, calibration, viewer=viewer, url=viewer_url,
-                               part_s=rrd_part_s or RRD_PART_S)  # fmt: skip
+                               part_s=rrd_part_s or RRD_PART_S, estimators=estimators or ())  # fmt: skip
         self.summary = Summary(rrd_path=rrd_path if self.rerun.enabled else None,
                                log_path=recorder.path if recorder else None,
                                viewer_warning=self.rerun.warning)  # fmt: skip
@@ -264,6 +274,26 @@ class Session:
         self.console = None  # a text stream to report empty-set events on, as they happen
         self._pending: deque[StepResult] = deque()  # steps waiting for ground truth to check
         self._lidar_ids = tuple(h.lidar_id for h in hardware.lidars)
+
+    def _side_estimators(self, names: tuple[str, ...], hardware: Hardware, calibration: Calibration):
+        """The other estimators, fed every batch the pipeline folds; the polytope's steps timed."""
+        from hilloc.live.comparison import SideEstimators, TimedLocalizer
+
+        side = SideEstimators(names, hardware, calibration, self.pipeline.max_lag_s)
+        self.pipeline.fold_listeners.append(side.collect)
+        self.pipeline.localizer = TimedLocalizer(self.pipeline.localizer)
+        self._polytope_step_s: deque[float] = deque(maxlen=LATENCIES_KEPT)
+        return side
+
+    def _side_step(self, result: StepResult) -> None:
+        self._polytope_step_s.append(self.pipeline.localizer.take_s())
+        steps = self.side.run(result.step)
+        if steps:
+            self.viewer_worker.put(("side", (result, steps, self._polytope_step_s[-1])))
+
+    def _judge_side(self, result: StepResult, truth: GroundTruth | None) -> None:
+        for step, verdict in self.side.judge(result.step, truth, self.max_speed_mps):
+            self.viewer_worker.put(("side_check", (result, step, verdict == INSIDE)))
 
     def _record(self, kind: str, payload) -> None:
         getattr(self.recorder, kind)(*payload)
@@ -283,6 +313,10 @@ class Session:
             self.rerun.rates(*payload)
         elif kind == "event":
             self.rerun.event(*payload)
+        elif kind == "side":
+            self.rerun.side_step(*payload)
+        elif kind == "side_check":
+            self.rerun.side_check(*payload)
 
     def event(self, text: str, level: str = "INFO") -> None:
         """A device or estimator event: on the console (above the status line) and in the viewer."""
@@ -303,6 +337,8 @@ class Session:
         while self._pending and (final or (self.truth.latest_s is not None
                                            and self._pending[0].time_s <= self.truth.latest_s)):  # fmt: skip
             result = self._pending.popleft()
+            if self.side:
+                self._judge_side(result, self.truth)
             state = result.state
             verdict = judge(self.truth, result.time_s, state.markers[0], state.body, self.hardware.robot_radius_m,
                             self.max_speed_mps)  # fmt: skip
@@ -334,6 +370,8 @@ class Session:
         result = self.pipeline.stream(scan)
         if result is not None:
             self.summary.step_times_s.append(time.perf_counter() - t0)
+            if self.side:
+                self._side_step(result)
             self._step(result, arrived)
         return result
 
@@ -351,6 +389,8 @@ class Session:
             self.recorder_worker.put(("detections", (lidar_id, time_s, detections)))
         result = self.pipeline.fold(lidar_id, detections)
         if result is not None:
+            if self.side:
+                self._side_step(result)
             self._step(result, None)
         return result
 
@@ -373,8 +413,10 @@ class Session:
             self.summary.set_ages_s.append(time.monotonic() - (result.newest_sample_s + offset))
         self._pending.append(result)
         while self._pending and result.time_s - self._pending[0].time_s > CHECK_WAIT_S:
-            self._pending.popleft()  # no ground truth came for it
+            unchecked = self._pending.popleft()  # no ground truth came for it
             self.summary.unchecked += 1
+            if self.side:
+                self._judge_side(unchecked, None)
         self._resolve_checks()
 
     def close(self) -> Summary:
@@ -386,6 +428,8 @@ class Session:
         s.reinitializations = self.pipeline.reinitializations
         s.late_updates = self.pipeline.late_updates
         s.too_late = self.pipeline.too_late
+        if self.estimators:
+            self._summarize_estimators(s)
         if self.recorder_worker:
             self.recorder_worker.close()
         if self.recorder:
@@ -399,6 +443,19 @@ class Session:
         if self.recorder_worker:
             s.sink_drops["recorder"] = self.recorder_worker.dropped
         return s
+
+
+    def _summarize_estimators(self, s: Summary) -> None:
+        """Each estimator's figures, in the order given; the polytope's from the pipeline's."""
+        from hilloc.live.comparison import Tally
+
+        polytope = Tally(steps=s.steps, checked=s.checked, contained=s.marker_contained, outside=s.marker_outside,
+                         undecided=s.undecided, faults=s.empty_sets)  # fmt: skip
+        polytope.areas_m2.extend(s.areas_m2)
+        polytope.step_times_s.extend(self._polytope_step_s)
+        tallies = {**self.side.tallies, "polytope": polytope}
+        s.estimators = {name: tallies[name].as_json() for name in self.estimators}
+        s.estimator_lines = [tallies[name].line(name) for name in self.estimators]
 
 
 def session_type(hardware: Hardware) -> type[Session]:
@@ -558,13 +615,16 @@ def run_live(
     log_part_bytes: int = LOG_PART_BYTES,
     rrd_part_s: float | None = None,
     viewer_url: str | None = None,
+    estimators: tuple[str, ...] | None = None,
 ) -> Summary:
     """Run the service until ``duration_s`` (or Ctrl-C / SIGTERM). With ``sim``, emulators
     stand in for the devices, in a process of their own (``EmulatorProcess``). ``unplug`` =
     (lidar id, at s, for s): an emulated lidar goes away mid-run. ``transport`` ``zenoh``:
     subscribe to the devices' nodes (with ``sim``, started here). ``summary_json``:
     ``Summary.live_json``; ``sim_rotation_hz``: the emulated lidars' rotation rate (an A1
-    turns at 5.5-10 Hz). ``out``: where the status line, events and the summary go."""
+    turns at 5.5-10 Hz). ``out``: where the status line, events and the summary go.
+    ``estimators``: the estimators to run side by side (``hilloc.live.comparison``)."""
+    check_estimators(hardware, estimators)
     session = session or time.strftime("session-%Y%m%d-%H%M%S")
     mcap_path, rrd_path = session_paths(recordings, session)
     emulators: EmulatorProcess | None = None
@@ -577,7 +637,8 @@ def run_live(
     recorder = SplitRecorder(mcap_path, log_part_bytes)
     recorder.config(hardware_text, calibration_text, {"session": session, "sim": sim})
     live = session_type(hardware)(hardware, calibration, rrd_path, session, recorder, viewer, detector,
-                                  keep_steps=False, rrd_part_s=rrd_part_s, viewer_url=viewer_url)  # fmt: skip
+                                  keep_steps=False, rrd_part_s=rrd_part_s, viewer_url=viewer_url,
+                                  estimators=estimators)  # fmt: skip
     status = StatusLine(out, f"live {session}", total=duration_s, unit=" s")
     live.status = status
     if live.rerun.warning:
@@ -715,6 +776,13 @@ def start_emulators(hardware: Hardware, calibration: Calibration, rotation_hz: f
     return replace(hardware, lidars=tuple(lidars), natnet=natnet), emulators
 
 
+def check_estimators(hardware: Hardware, estimators: tuple[str, ...] | None, where: str = "") -> None:
+    """Side-by-side estimators need the one-robot pipeline (several robots: latent correspondence)."""
+    if estimators and hardware.robots:
+        raise ValueError(f"{where}--estimators: only with one robot; this hardware lists {len(hardware.robots)} "
+                         "[[robots]] (the ellipsoidal filter and the EKF have no data association)")  # fmt: skip
+
+
 def _chain_parts(parts: list[Path], report: ReadReport):
     """The messages of a split raw log's parts in order; each later part's own config record
     (a copy of the first's) is skipped."""
@@ -730,12 +798,13 @@ def _chain_parts(parts: list[Path], report: ReadReport):
 def replay(
     log: Path | list[Path], rrd_path: Path, hardware_path: Path | None = None, calibration_path: Path | None = None,
     out=None, out_log: Path | None = None, summary_json: Path | None = None,
+    estimators: tuple[str, ...] | None = None,
 ) -> tuple[Summary, list[dict], list[dict], ReadReport]:
     """Run the estimator offline over a raw log (or the parts of a split one, in order) as
     fast as it goes, in file order; returns the summary, the steps computed now, the steps the
     log recorded (if any) and the read report. ``out_log``: a raw log of the input's channels
-    and the recomputed ``/estimate/step``; ``summary_json``: ``Summary.as_json``. Offline, no
-    sink drops anything."""
+    and the recomputed ``/estimate/step``; ``summary_json``: ``Summary.as_json``;
+    ``estimators``: as ``run_live``'s. Offline, no sink drops anything."""
     parts = [log] if isinstance(log, Path) else list(log)
     log = parts[0]
     report = ReadReport()
@@ -748,6 +817,7 @@ def replay(
     calibration_text = Path(calibration_path).read_text() if calibration_path else config["calibration_toml"]
     hardware = load_hardware(hardware_path or f"{log}#hardware", hardware_text)
     calibration = load_calibration(calibration_path or f"{log}#calibration", hardware, calibration_text)
+    check_estimators(hardware, estimators, f"{log}: ")
     detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m)
     if config.get("sim"):
         detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
@@ -758,7 +828,7 @@ def replay(
         extra = {k: v for k, v in config.items() if k not in ("format_version", "hardware_toml", "calibration_toml")}
         recorder.config(hardware_text, calibration_text, {**extra, "replayed_from": str(log)})
     session = session_type(hardware)(hardware, calibration, rrd_path, f"replay-{log.stem}", recorder, None, detector,
-                                     offline=True)  # fmt: skip
+                                     offline=True, estimators=estimators)  # fmt: skip
     recorded: list[dict] = []
     count = 0
     progress = StatusLine(out, f"replay {log.name}" + (f" (+{len(parts) - 1} parts)" if len(parts) > 1 else ""))
