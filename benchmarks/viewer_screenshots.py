@@ -9,7 +9,8 @@ has something to say), starts a virtual screen (``Xvfb -extension COMPOSITE``) u
 (``WGPU_BACKEND=vulkan``, Mesa's lavapipe: no GPU needed), sizes its window to the screen
 and saves ``viewer.png`` (the layout ``hilloc live`` sends), then one screenshot per view
 with only that view in the blueprint: ``viewer-map.png``, ``viewer-closeup.png``,
-``viewer-events.png``, ``viewer-plots.png``.
+``viewer-events.png``, ``viewer-plots.png``. ``--estimators polytope,ellipsoid,ekf``: the
+session runs them side by side and the files are ``viewer-estimators*.png``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from pathlib import Path
 import rerun.blueprint as rrb
 
 from hilloc.config import default_path, load_calibration, load_hardware
+from hilloc.live.comparison import parse_estimators
 from hilloc.live.rerun_sink import RerunSink
 from hilloc.live.service import run_live
 
@@ -78,7 +80,10 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=25.0, help="length of the recorded session")
     parser.add_argument("--display", default=None, help="an X display to use (default: start Xvfb on :99)")
     parser.add_argument("--wait-s", type=float, default=15.0, help="time the viewer gets to load and draw")
+    parser.add_argument("--estimators", default=None, help="e.g. polytope,ellipsoid,ekf (hilloc live's option)")
     args = parser.parse_args()
+    estimators = parse_estimators(args.estimators) if args.estimators else None
+    stem = "viewer-estimators" if estimators else "viewer"
     for tool in ("rerun", "xdotool", "import") + (() if args.display else ("Xvfb",)):
         if shutil.which(tool) is None:
             sys.exit(f"{tool}: not found; see this script's header for what to install")
@@ -98,13 +103,14 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             run_live(hardware, calibration, hardware_path.read_text(), calibration_path.read_text(), tmp,
-                     args.seconds, session="screenshots", sim=True, unplug=("lidar2", 8.0, 3.0))  # fmt: skip
+                     args.seconds, session="screenshots", sim=True, unplug=("lidar2", 8.0, 3.0),
+                     estimators=estimators)  # fmt: skip
             rrd = tmp / "screenshots.rrd"
-            screenshot(rrd, None, out / "viewer.png", display, args.wait_s)
-            for name, blueprint in single_views(RerunSink.blueprint(hardware)).items():
+            screenshot(rrd, None, out / f"{stem}.png", display, args.wait_s)
+            for name, blueprint in single_views(RerunSink.blueprint(hardware, estimators or ())).items():
                 rbl = tmp / f"{name}.rbl"
                 blueprint.save("hilloc", str(rbl))
-                screenshot(rrd, rbl, out / f"viewer-{name}.png", display, args.wait_s)
+                screenshot(rrd, rbl, out / f"{stem}-{name}.png", display, args.wait_s)
     finally:
         if xvfb:
             xvfb.terminate()

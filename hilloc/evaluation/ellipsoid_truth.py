@@ -51,9 +51,9 @@ def disk_verdict(ellipse: Ellipsoid, centre, reach: Fraction, inverse_bound: Fra
                                                                                           strict=True)])
     b = inverse_bound if inverse_bound is not None else _inverse_eigen_bound(ellipse.shape)
     s = reach * reach * b
-    # sqrt(a) + sqrt(s) <= 1  <=>  1 + s - a >= 0 and 4 s <= (1 + s - a)^2
+    # sqrt(a) + sqrt(s) <= 1  <=>  s <= 1, 1 + s - a >= 0 and 4 s <= (1 + s - a)^2
     m = 1 + s - a
-    if m >= 0 and 4 * s <= m * m:
+    if s <= 1 and m >= 0 and 4 * s <= m * m:
         return INSIDE
     # sqrt(a) - sqrt(s) > 1  <=>  a - 1 - s > 0 and (a - 1 - s)^2 > 4 s
     n = a - 1 - s
@@ -71,7 +71,8 @@ def _inverse_eigen_bound(shape: np.ndarray) -> Fraction:
     det, tr = p * q - r * r, p + q
     if det <= 0:
         raise ValueError("judge_ellipse: the shape is not positive definite")
-    guess = Fraction(float(np.linalg.eigvalsh(shape)[0]) * (1 - 1e-9))
-    if guess > 0 and p - guess >= 0 and q - guess >= 0 and (p - guess) * (q - guess) >= r * r:
-        return 1 / guess
+    smallest = float(np.linalg.eigvalsh(shape)[0])
+    for guess in (Fraction(smallest), Fraction(smallest * (1 - 1e-9))):
+        if guess > 0 and p - guess >= 0 and q - guess >= 0 and (p - guess) * (q - guess) >= r * r:
+            return 1 / guess
     return tr / det

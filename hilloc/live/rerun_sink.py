@@ -242,21 +242,27 @@ class RerunSink:
         self._series_names()
 
     def _series_names(self) -> None:
-        """Each estimator's series named and coloured as its set (for the plots' legends)."""
+        """Each estimator's series named and coloured as its set (for the plots' legends); line
+        widths decrease in the order the viewer draws them (polytope robot, marker, ellipsoid,
+        EKF), so series at the same value (all at 1 while all contain the truth) show as nested
+        stripes instead of hiding each other."""
         if not self.estimators:
             return
         log = self.rec.log
+        widths = {"ellipsoid": 3.0, "ekf": 1.5}
         for name in self.estimators:
             colour, label = ESTIMATOR_COLOURS[name], ESTIMATOR_NAMES[name]
             kinds = ("step_ms",) if name == "polytope" else ("containment", "area", "step_ms")
             for kind in kinds:
-                log(f"plots/estimators/{name}/{kind}", rr.SeriesLines(colors=[colour], names=[label]), static=True)
-        log("plots/containment/marker", rr.SeriesLines(colors=[MARKER_GREEN], names=["polytope marker set"]),
-            static=True)  # fmt: skip
-        log("plots/containment/body", rr.SeriesLines(colors=[BODY_BLUE], names=["polytope robot set"]), static=True)
-        log("plots/area/marker_set", rr.SeriesLines(colors=[MARKER_GREEN], names=["polytope marker set"]),
-            static=True)  # fmt: skip
-        log("plots/area/robot_set", rr.SeriesLines(colors=[BODY_BLUE], names=["polytope robot set"]), static=True)
+                log(f"plots/estimators/{name}/{kind}",
+                    rr.SeriesLines(colors=[colour], names=[label], widths=[widths.get(name, 2.0)]), static=True)
+        for path, colour, label, width in (
+            ("plots/containment/body", BODY_BLUE, "polytope robot set", 8.0),
+            ("plots/containment/marker", MARKER_GREEN, "polytope marker set", 5.5),
+            ("plots/area/marker_set", MARKER_GREEN, "polytope marker set", 2.0),
+            ("plots/area/robot_set", BODY_BLUE, "polytope robot set", 2.0),
+        ):
+            log(path, rr.SeriesLines(colors=[colour], names=[label], widths=[width]), static=True)
 
     def _next_part(self) -> None:
         """Finish the current .rrd and go on in a new one once it covers ``part_s``."""
