@@ -16,8 +16,13 @@ The state is the marker's position (x, y) on an omnidirectional robot (Li et al.
   ambiguous); if none is, the assumption was violated: a fault, the state left as it was.
   While a lidar is not clear of the set (no Hessian bound, e.g. the first, field-wide set),
   the set is intersected with a disk covering the detection's annular sector instead.
-The EKF takes the same data with R = (bound / 3.5)^2 and Q = (v_max dt / 3.5)^2 I, and picks
-the detection nearest in Mahalanobis distance (standard gating; no guarantee).
+The EKF takes the same data, and picks the detection nearest in Mahalanobis distance (standard
+gating; no guarantee). R is Calafiore's (bound = 3.5 sigma: the calibrated bounds are maxima
+over thousands of detections). Q is matched to the motion: a robot driving at v_max in a
+direction the filter does not know moves by v_max dt in a uniformly random direction, whose
+covariance is (v_max dt)^2 / 2 I (bound / sigma = sqrt 2). Calafiore's Q (bound = 3.5 sigma,
+``bound_to_sigma=(3.5, 3.5)``) is a random walk 2.5 times too tight for a robot that keeps its
+velocity for seconds: its 99 % ellipse then misses the truth at most steps (docs/results.md).
 """
 
 from __future__ import annotations
@@ -38,6 +43,9 @@ from hilloc.estimators.ellipsoidal import (
 )
 from hilloc.estimators.ellipsoids import Ellipsoid, intersect_ellipsoids
 from hilloc.estimators.types import Detection
+
+#: The EKF's (motion, measurement) bound / sigma (see the module doc).
+EKF_BOUND_TO_SIGMA = (math.sqrt(2.0), 3.5)
 
 
 @dataclass(frozen=True)
@@ -328,9 +336,13 @@ def _provably_inconsistent(prior: Ellipsoid, y: float, model: _Scalar) -> bool:
 class EkfLabLocalizer:
     """The EKF on the same data (nearest-neighbour gating among a lidar's detections)."""
 
-    def __init__(self, lidars: Sequence[LidarPose], max_speed_mps: float, mean, covariance) -> None:
+    def __init__(self, lidars: Sequence[LidarPose], max_speed_mps: float, mean, covariance,
+                 bound_to_sigma: tuple[float, float] = EKF_BOUND_TO_SIGMA) -> None:  # fmt: skip
+        """``bound_to_sigma``: (motion, measurement) bound / sigma (see the module doc)."""
         self.lidars = tuple(lidars)
-        self.filter = ExtendedKalmanFilter(OmnidirectionalProcess(max_speed_mps), mean, covariance)
+        self.filter = ExtendedKalmanFilter(OmnidirectionalProcess(max_speed_mps), mean, covariance,
+                                           bound_to_sigma=bound_to_sigma[0],
+                                           measurement_bound_to_sigma=bound_to_sigma[1])  # fmt: skip
 
     @property
     def state(self) -> Ellipsoid:
@@ -376,7 +388,8 @@ class EkfLabLocalizer:
         total = 0.0
         for y, model in _plain_data(lidar, det):
             h, c = model.linearize(self.filter.mean)
-            s = float(c[0] @ self.filter.covariance @ c[0]) + (model.half_width / 3.5) ** 2
+            sigma = model.half_width / self.filter.measurement_bound_to_sigma
+            s = float(c[0] @ self.filter.covariance @ c[0]) + sigma**2
             total += float(model.residual(np.array([y]), h)[0]) ** 2 / s
         return total
 
