@@ -395,12 +395,18 @@ class EkfLabLocalizer:
 
 
 def _plain_data(lidar: LidarPose, det: Detection) -> list[tuple[float, _Scalar]]:
-    """The EKF's data: the calibrated bounds, widened for the motion slack as the set filter's."""
-    s = det.motion_slack_m
+    """The EKF's data: bounds as the set filter's (the lidar's pose uncertainty and the motion
+    slack folded in, at the measured range), without Hessian terms."""
+    s, u = det.motion_slack_m, math.sqrt(2.0) * lidar.position_uncertainty_m
     turn = _slack_turn(det, lidar.range_bound_m, 0.0, s)
-    data = [] if turn is None else [(det.bearing_rad, _Scalar(lidar, "bearing", lidar.bearing_bound_rad + turn, 0.0))]
+    data = []
+    if turn is not None:
+        near = det.range_m - lidar.range_bound_m if det.range_m is not None else 0.0
+        pose = math.asin(u / near) if near > u else math.pi / 2
+        data.append((det.bearing_rad, _Scalar(lidar, "bearing", lidar.bearing_bound_rad + lidar.heading_uncertainty_rad
+                                              + pose + turn, 0.0)))  # fmt: skip
     if det.range_m is not None:
-        data.insert(0, (det.range_m, _Scalar(lidar, "range", lidar.range_bound_m + s, 0.0)))
+        data.insert(0, (det.range_m, _Scalar(lidar, "range", lidar.range_bound_m + u + s, 0.0)))
     return data
 
 
