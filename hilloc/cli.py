@@ -261,7 +261,16 @@ def _probe(args: argparse.Namespace) -> int:
 def _valet(args: argparse.Namespace) -> int:
     from hilloc.evaluation.valet import run_valet, summarize
 
-    steps = run_valet(args.steps, args.seed, args.particles, rrd_path=args.rrd)
+    names = tuple(n.strip() for n in args.estimators.split(","))
+    unknown = [n for n in names if n not in ("polytope", "fastslam", "ekf")]
+    if unknown:
+        why = {"ellipsoid": "the car's four markers are identical (latent correspondence), and the ellipsoidal "
+               "filter takes data whose marker is known; a sound update over unknown matchings needs one "
+               "ellipsoid per matching (not built)"}  # fmt: skip
+        print(f"hilloc: valet --estimators: {unknown[0]!r}: "
+              + why.get(unknown[0], "unknown; known: polytope, fastslam, ekf"), file=sys.stderr)  # fmt: skip
+        return 2
+    steps = run_valet(args.steps, args.seed, args.particles, rrd_path=args.rrd, estimators=names)
     for line in summarize(steps):
         print(line)
     if args.rrd:
@@ -512,6 +521,9 @@ def build_parser() -> argparse.ArgumentParser:
     valet.add_argument("--seed", type=int, default=0)
     valet.add_argument("--particles", type=_positive_int, default=100, help="FastSLAM particles (default: 100)")
     valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
+    valet.add_argument("--estimators", default="polytope,fastslam", metavar="NAMES",
+                       help="from polytope, fastslam, ekf (default: polytope,fastslam, which always run): ekf adds an "
+                       "EKF with nearest-neighbour association; not ellipsoid (latent correspondence)")  # fmt: skip
     valet.set_defaults(handler=_valet)
 
     ell = commands.add_parser(

@@ -220,3 +220,13 @@ def test_the_ellipse_judge_decides_disks_exactly():
     flat = Ellipsoid(np.array([0.0, 0.0]), np.diag([4.0, 0.01]))
     assert disk_verdict(flat, (0.0, 0.0), Fraction(1, 10)) == INSIDE
     assert disk_verdict(flat, (0.0, 0.0), Fraction(1, 10) + Fraction(1, 10**15)) == UNDECIDED
+
+
+def test_valet_takes_the_ekf_and_says_why_not_the_ellipsoid(capsys):
+    assert main(["valet", "--steps", "12", "--estimators", "polytope,fastslam,ekf"]) == 0
+    rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines()[1:]}
+    assert set(rows) == {"set_method", "fastslam", "ekf"}
+    assert rows["set_method"][1] == "100.0%" and 0 < float(rows["ekf"][3]) <= 1  # body in; m1
+    assert main(["valet", "--estimators", "polytope,ellipsoid"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "latent correspondence" in err

@@ -42,6 +42,7 @@ class ValetStep:
     fastslam: MethodStep
     camera_areas_m2: tuple[float, ...] = ()
     camera_heading_widths_rad: tuple[float, ...] = ()
+    ekf: MethodStep | None = None  # with estimators naming "ekf"
 
 
 def _score(
@@ -66,6 +67,7 @@ def run_valet(
     loop_radius_m: float = 8.0,
     rrd_path: str | None = None,
     fastslam_options: dict | None = None,
+    estimators: tuple[str, ...] = ("polytope", "fastslam"),
     **overrides: float,
 ) -> list[ValetStep]:
     """One seeded run. ``overrides`` change VehicleScenario's bounds and initial set sizes
@@ -73,26 +75,17 @@ def run_valet(
     marker_half_width_m, sensor_half_width_m, sensor_heading_half_width_rad). With
     ``rrd_path``, the run is also recorded for Rerun: the set method's body set, FastSLAM's
     particle hull and particles, the true body and the cameras' sets, per step.
-    ``fastslam_options``: FastSLAM's likelihood and roughening (default: the accepted baseline)."""
+    ``fastslam_options``: FastSLAM's likelihood and roughening (default: the accepted baseline).
+    ``estimators`` naming "ekf": the EKF of ``hilloc.evaluation.valet_ekf`` too, on the same
+    measurements (the set method and FastSLAM always run)."""
     scenario = VehicleScenario(parking_lot_cameras(), car_geometry(), Pose2D(-8.0, -8.0, 0.0), seed=seed, **overrides)
     setm = scenario.localizer()
-    fast = FastSLAM(
-        vehicle=(scenario.pose.x, scenario.pose.y, scenario.pose.heading),
-        vehicle_half_width_m=scenario.marker_half_width_m,
-        heading_half_width_rad=math.radians(5.0),
-        cameras=[(s.x, s.y, s.heading) for s in scenario.sensors],
-        camera_half_width_m=scenario.sensor_half_width_m,
-        camera_heading_half_width_rad=scenario.sensor_heading_half_width_rad,
-        geometry=scenario.geometry,
-        wheelbase_m=scenario.wheelbase_m,
-        speed_bound_mps=scenario.speed_bound_mps,
-        steering_bound_rad=scenario.steering_bound_rad,
-        bearing_bound_rad=scenario.bearing_bound_rad,
-        range_bound_m=scenario.range_bound_m,
-        particles=particles,
-        seed=seed + 1000,
-        **(fastslam_options or {}),
-    )
+    fast = FastSLAM(**_shared_setup(scenario), particles=particles, seed=seed + 1000, **(fastslam_options or {}))
+    ekf = None
+    if "ekf" in estimators:
+        from hilloc.evaluation.valet_ekf import ValetEKF
+
+        ekf = ValetEKF(**_shared_setup(scenario))
     steer = math.atan(scenario.wheelbase_m / loop_radius_m)
     log = _Recorder(rrd_path) if rrd_path else None
     out = []
@@ -107,6 +100,12 @@ def run_valet(
         fast.predict(scenario.dt_s, control)
         fast.update(detections)
         t2 = time.perf_counter()
+        ekf_step = None
+        if ekf is not None:
+            ekf.predict(scenario.dt_s, control)
+            ekf.update(detections)
+            spent = time.perf_counter() - t2
+            ekf_step = _score(ekf.body(), ekf.heading(), true_body, scenario.pose.heading, spent)
         if not status.ok:
             raise RuntimeError(f"step {k}: the set method emptied {status.emptied}: {status.cause}")
         state = setm.state
@@ -118,10 +117,29 @@ def run_valet(
             _score(fast.body(), fast.heading(), true_body, scenario.pose.heading, t2 - t1),
             tuple(c.position.area for c in state.sensors),
             tuple(c.heading.width for c in state.sensors),
+            ekf_step,
         ))  # fmt: skip
     if log:
         log.close()
     return out
+
+
+def _shared_setup(scenario: VehicleScenario) -> dict:
+    """What the probabilistic baselines start from and assume: the same sets and bounds."""
+    return {
+        "vehicle": (scenario.pose.x, scenario.pose.y, scenario.pose.heading),
+        "vehicle_half_width_m": scenario.marker_half_width_m,
+        "heading_half_width_rad": math.radians(5.0),
+        "cameras": [(s.x, s.y, s.heading) for s in scenario.sensors],
+        "camera_half_width_m": scenario.sensor_half_width_m,
+        "camera_heading_half_width_rad": scenario.sensor_heading_half_width_rad,
+        "geometry": scenario.geometry,
+        "wheelbase_m": scenario.wheelbase_m,
+        "speed_bound_mps": scenario.speed_bound_mps,
+        "steering_bound_rad": scenario.steering_bound_rad,
+        "bearing_bound_rad": scenario.bearing_bound_rad,
+        "range_bound_m": scenario.range_bound_m,
+    }
 
 
 class _Recorder:
@@ -159,7 +177,8 @@ class _Recorder:
 
 def summarize(steps: list[ValetStep]) -> list[str]:
     lines = [f"{'method':<12} {'body in':>8} {'heading in':>10} {'mean m1':>8} {'mean m2 deg':>11} {'ms/step':>8}"]
-    for name in ("set_method", "fastslam"):
+    names = ("set_method", "fastslam") + (("ekf",) if steps and steps[0].ekf is not None else ())
+    for name in names:
         rows = [getattr(s, name) for s in steps]
         body = np.mean([r.body_contained for r in rows])
         heading = np.mean([r.heading_contained for r in rows])
