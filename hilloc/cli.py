@@ -291,8 +291,11 @@ def _ellipsoid(args: argparse.Namespace) -> int:
         "ekf": "EKF, 99 % ellipsoid (r = 3.5)",
         "ekf_matched": "EKF, Q and R of the true noise, 99 %",
     }
-    summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods)
-    print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..)")
+    heading_sd, position_sd = args.p0_sd
+    summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods, args.v_max,
+                                 (heading_sd**2, position_sd**2, position_sd**2))  # fmt: skip
+    print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..), "
+          f"nominal top speed {args.v_max} m/s, initial set semi-axes {heading_sd} rad, {position_sd} m")  # fmt: skip
     print(f"{'method':42s} {'RMS error (m)':>18s} {'contained':>16s} {'mean tr P':>18s} {'mean area (m2)':>18s} "
           f"{'ms/step':>14s}")  # fmt: skip
     for m in methods:
@@ -536,6 +539,12 @@ def build_parser() -> argparse.ArgumentParser:
     ell.add_argument("--sim", type=int, choices=(1, 2), required=True)
     ell.add_argument("--seed", type=int, default=0, help="first seed (default: 0)")
     ell.add_argument("--runs", type=_positive_int, default=10, help="Monte Carlo runs (default: 10)")
+    ell.add_argument("--v-max", type=_positive_float, default=0.2, metavar="MPS",
+                     help="the nominal path's top speed nu_max, which the paper does not give (default: 0.2); the "
+                     "RMS errors scale with how far the path goes from the origin (docs/ellipsoidal.md)")  # fmt: skip
+    ell.add_argument("--p0-sd", type=_positive_float, nargs=2, default=(0.02, 0.05), metavar=("RAD", "M"),
+                     help="the initial set's semi-axes in heading and in position, which the paper does not give "
+                     "(default: 0.02 rad, 0.05 m); the EKF starts with sigma = semi-axis / 3.5")  # fmt: skip
     ell.add_argument("--json", default=None, help="write the summary as JSON to this file")
     ell.add_argument("--rrd", default=None, help="record the first run for Rerun")
     ell.set_defaults(handler=_ellipsoid)

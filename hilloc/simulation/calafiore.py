@@ -57,10 +57,10 @@ HEADING_AMPLITUDE_RAD = 0.5
 PATH_PERIOD_S = 60.0
 
 
-def nominal_inputs(k: int) -> tuple[float, float]:
+def nominal_inputs(k: int, v_max_mps: float = V_MAX_MPS) -> tuple[float, float]:
     """(nu_k m/s, omega_k rad/s) at step k of the sinusoidal nominal path."""
     phase = 2 * math.pi * k * PERIOD_S / PATH_PERIOD_S
-    nu = V_MAX_MPS * (0.75 + 0.25 * math.cos(phase))
+    nu = v_max_mps * (0.75 + 0.25 * math.cos(phase))
     omega = HEADING_AMPLITUDE_RAD * (2 * math.pi / PATH_PERIOD_S) * math.cos(phase)
     return nu, omega
 
@@ -79,12 +79,15 @@ def from_chained(xi: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class ChainedUnicycle:
-    """The process model: xi+ = A_k xi + u_k + B_k w (exact under zero-order hold; affine)."""
+    """The process model: xi+ = A_k xi + u_k + B_k w (exact under zero-order hold; affine),
+    B_k = B nu_k / nu_max."""
+
+    v_max_mps: float = V_MAX_MPS
 
     def linearize(self, x, dt_s, control):
         nu, omega = control
         a, u = _chained_step(nu, omega, dt_s)
-        return a @ x + u, a, np.eye(3) * B_BOUND * nu / V_MAX_MPS
+        return a @ x + u, a, np.eye(3) * B_BOUND * nu / self.v_max_mps
 
     def remainder(self, ellipsoid, dt_s, control):
         return None
@@ -199,17 +202,20 @@ _REMAINDER_OF = {"robust": "structured", "robust_appendix_c": "appendix-c", "rob
 
 
 def run_once(
-    sim: int, seed: int, methods: tuple[str, ...] = ("robust", "ekf")
+    sim: int, seed: int, methods: tuple[str, ...] = ("robust", "ekf"), v_max_mps: float = V_MAX_MPS,
+    p0_diag: tuple[float, float, float] = P0_DIAG,
 ) -> tuple[dict[str, MethodResult], RunTrace]:
-    """One 120-step run of simulation ``sim`` (1 or 2); every method sees the same data."""
+    """One 120-step run of simulation ``sim`` (1 or 2); every method sees the same data.
+    ``v_max_mps``: the nominal path's top speed (how far it goes from the origin); ``p0_diag``:
+    the initial set's diag(P0) (heading rad^2, positions m^2)."""
     if sim not in (1, 2):
         raise ValueError(f"sim must be 1 or 2, got {sim}")
     rng = np.random.default_rng(seed)
-    p0 = np.diag(P0_DIAG)
+    p0 = np.diag(p0_diag)
     start = to_chained(np.zeros(3))
     e0 = np.linalg.cholesky(p0)
     xi = start + e0 @ _draw_ball(rng, 3, sim)
-    process = ChainedUnicycle()
+    process = ChainedUnicycle(v_max_mps)
     filters: dict[str, object] = {}
     for name in methods:
         if name == "ekf":
@@ -227,9 +233,9 @@ def run_once(
     areas = dict.fromkeys(methods, 0.0)
     elapsed = dict.fromkeys(methods, 0.0)
     for k in range(HORIZON_STEPS):
-        nu, omega = nominal_inputs(k)
+        nu, omega = nominal_inputs(k, v_max_mps)
         a, u = _chained_step(nu, omega, PERIOD_S)
-        bk = np.eye(3) * B_BOUND * nu / V_MAX_MPS
+        bk = np.eye(3) * B_BOUND * nu / v_max_mps
         xi = a @ xi + u + bk @ _draw_ball(rng, 3, sim)
         nominal_xi = a @ nominal_xi + u
         x = from_chained(xi)
@@ -308,12 +314,13 @@ class Summary:
     all_guaranteed: dict[str, bool]
 
 
-def monte_carlo(sim: int, seed: int, runs: int, methods: tuple[str, ...]) -> tuple[Summary, RunTrace]:
+def monte_carlo(sim: int, seed: int, runs: int, methods: tuple[str, ...], v_max_mps: float = V_MAX_MPS,
+                p0_diag: tuple[float, float, float] = P0_DIAG) -> tuple[Summary, RunTrace]:  # fmt: skip
     """``runs`` runs with seeds seed, seed+1, ...; the trace is the first run's."""
     per_method: dict[str, list[MethodResult]] = {m: [] for m in methods}
     first_trace = None
     for r in range(runs):
-        results, trace = run_once(sim, seed + r, methods)
+        results, trace = run_once(sim, seed + r, methods, v_max_mps, p0_diag)
         if first_trace is None:
             first_trace = trace
         for m, res in results.items():
