@@ -28,6 +28,7 @@ fault: the datum is dropped, the prediction carried over, and the status says so
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Protocol
@@ -149,6 +150,9 @@ class EllipsoidStepStatus:
     fault: str | None = None
 
 
+EVENTS_KEPT = 1000
+
+
 @dataclass
 class FilterCounters:
     """Counts of the events the issue asks to be counted."""
@@ -160,7 +164,7 @@ class FilterCounters:
     unverified: int = 0
     faults: int = 0
     not_guaranteed_steps: int = 0
-    events: list[str] = field(default_factory=list)
+    events: deque[str] = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))  # the newest (a live run is long)
 
 
 class EllipsoidalFilter:
