@@ -78,6 +78,9 @@ def test_names_are_parsed_in_order_and_unknown_ones_refused(capsys):
     assert main(["live", "--sim", "--estimators", "polytope,ukf"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--estimators: unknown estimator 'ukf'" in err and "known: polytope" in err
+    assert main(["live", "--sim", "--sim-robots", "2", "--estimators", "polytope,ekf"]) == 2  # before any device
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "only with one robot" in err
 
 
 def test_live_sim_runs_all_three_side_by_side(tmp_path, capsys):

@@ -61,7 +61,7 @@ MARKER_GREEN, EMPTY_RED, BODY_BLUE = [40, 210, 90], [235, 50, 50], [70, 150, 255
 LIDAR_ORANGE, SCAN_BLUE, DETECTION_PINK = [255, 165, 0], [110, 150, 220], [255, 60, 200]
 #: Each estimator's colour (the polytope's is the marker set's green).
 ESTIMATOR_COLOURS = {"polytope": MARKER_GREEN, "ellipsoid": [255, 205, 40], "ekf": [200, 110, 255]}
-ESTIMATOR_NAMES = {"polytope": "polytope marker set", "ellipsoid": "ellipsoidal filter", "ekf": "EKF 99 % ellipse"}
+ESTIMATOR_NAMES = {"polytope": "polytope localizer", "ellipsoid": "ellipsoidal filter", "ekf": "EKF 99 % ellipse"}
 DOT = rr.Radius.ui_points(5.0)  # the same size on screen at every zoom (map and close-up)
 
 
@@ -243,13 +243,13 @@ class RerunSink:
 
     def _series_names(self) -> None:
         """Each estimator's series named and coloured as its set (for the plots' legends); line
-        widths decrease in the order the viewer draws them (polytope robot, marker, ellipsoid,
-        EKF), so series at the same value (all at 1 while all contain the truth) show as nested
-        stripes instead of hiding each other."""
+        widths decrease in the order the viewer draws them (by entity path: polytope robot and
+        marker, then EKF, then ellipsoid), so series at the same value (all at 1 while all
+        contain the truth) show as nested stripes instead of hiding each other."""
         if not self.estimators:
             return
         log = self.rec.log
-        widths = {"ellipsoid": 3.0, "ekf": 1.5}
+        widths = {"ekf": 3.0, "ellipsoid": 1.5}
         for name in self.estimators:
             colour, label = ESTIMATOR_COLOURS[name], ESTIMATOR_NAMES[name]
             kinds = ("step_ms",) if name == "polytope" else ("containment", "area", "step_ms")
