@@ -370,8 +370,6 @@ class Session:
         result = self.pipeline.stream(scan)
         if result is not None:
             self.summary.step_times_s.append(time.perf_counter() - t0)
-            if self.side:
-                self._side_step(result)
             self._step(result, arrived)
         return result
 
@@ -389,8 +387,6 @@ class Session:
             self.recorder_worker.put(("detections", (lidar_id, time_s, detections)))
         result = self.pipeline.fold(lidar_id, detections)
         if result is not None:
-            if self.side:
-                self._side_step(result)
             self._step(result, None)
         return result
 
@@ -411,6 +407,8 @@ class Session:
         if self.live:  # handed to both sinks: the set's age, from its newest sample on the host clock
             offset = self.pipeline.calibration.lidar(result.lidar_id).clock_offset_s
             self.summary.set_ages_s.append(time.monotonic() - (result.newest_sample_s + offset))
+        if self.side:  # after the polytope's sets went to the sinks: the others do not delay them
+            self._side_step(result)
         self._pending.append(result)
         while self._pending and result.time_s - self._pending[0].time_s > CHECK_WAIT_S:
             unchecked = self._pending.popleft()  # no ground truth came for it
