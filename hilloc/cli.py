@@ -283,7 +283,8 @@ def _ellipsoid(args: argparse.Namespace) -> int:
 
     from hilloc.simulation.calafiore import monte_carlo, write_rrd
 
-    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf", "ekf_matched")
+    joint = args.readings == "joint"
+    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf") + (() if joint else ("ekf_matched",))
     labels = {
         "robust": "robust, L_c bounded (guaranteed)",
         "robust_appendix_c": "robust, L_c by Appendix C norm",
@@ -293,9 +294,10 @@ def _ellipsoid(args: argparse.Namespace) -> int:
     }
     heading_sd, position_sd = args.p0_sd
     summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods, args.v_max,
-                                 (heading_sd**2, position_sd**2, position_sd**2))  # fmt: skip
+                                 (heading_sd**2, position_sd**2, position_sd**2), joint)  # fmt: skip
     print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..), "
-          f"nominal top speed {args.v_max} m/s, initial set semi-axes {heading_sd} rad, {position_sd} m")  # fmt: skip
+          f"nominal top speed {args.v_max} m/s, initial set semi-axes {heading_sd} rad, {position_sd} m, "
+          f"readings: {'one datum per time, ||v|| <= 1' if joint else 'one slab each, |v| <= 1'}")  # fmt: skip
     print(f"{'method':42s} {'RMS error (m)':>18s} {'contained':>16s} {'mean tr P':>18s} {'mean area (m2)':>18s} "
           f"{'ms/step':>14s}")  # fmt: skip
     for m in methods:
@@ -542,6 +544,9 @@ def build_parser() -> argparse.ArgumentParser:
     ell.add_argument("--v-max", type=_positive_float, default=0.2, metavar="MPS",
                      help="the nominal path's top speed nu_max, which the paper does not give (default: 0.2); the "
                      "RMS errors scale with how far the path goes from the origin (docs/ellipsoidal.md)")  # fmt: skip
+    ell.add_argument("--readings", choices=("each", "joint"), default="each",
+                     help="each: every sonar reading its own datum, |v| <= 1 (default); joint: the readings of a "
+                     "time one datum with ||v|| <= 1, the paper's D = 0.05 I read literally (no matched-EKF row)")
     ell.add_argument("--p0-sd", type=_positive_float, nargs=2, default=(0.02, 0.05), metavar=("RAD", "M"),
                      help="the initial set's semi-axes in heading and in position, which the paper does not give "
                      "(default: 0.02 rad, 0.05 m); the EKF starts with sigma = semi-axis / 3.5")  # fmt: skip

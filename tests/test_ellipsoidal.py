@@ -300,3 +300,40 @@ def test_state_interface_is_a_value():
     assert before.ellipsoid.trace == 2.0
     assert minkowski_outer([np.eye(2), np.eye(2)]).trace() == pytest.approx(8.0)
     assert intersect_slab(before.ellipsoid, np.array([1.0, 0.0]), 0.0, 10.0).weight == 0.0
+
+
+def test_joint_readings_are_one_datum_with_a_stacked_remainder():
+    prior = Ellipsoid(cal.to_chained(np.array([4.0, 1.0, 0.1])), np.diag([0.05**2, 0.2**2, 0.2**2]))
+    joint = cal.SonarReadings((1, 2, 3))
+    parts = [cal.SonarWallReading(w) for w in (1, 2, 3)]
+    h, c = joint.linearize(prior.center)
+    assert h.shape == (3,) and c.shape == (3, 3) and np.allclose(joint.noise(), np.eye(3) * cal.D_BOUND_M)
+    rem = joint.remainder(prior)
+    np.testing.assert_allclose(np.diag(rem.L), [p.remainder(prior).L[0, 0] for p in parts])
+    np.testing.assert_allclose(rem.W, math.sqrt(3) * parts[0].remainder(prior).W, rtol=1e-9)
+    assert cal.SonarReadings((1, 2), "none").remainder(prior) is None
+
+
+def test_joint_readings_in_simulation_2_keep_the_guarantee():
+    results, _trace = cal.run_once(2, 0, ("robust", "robust_paper_lc0", "ekf"), joint_readings=True)
+    assert results["robust"].contained == 1.0 and results["robust"].guaranteed and results["robust"].faults == 0
+    assert results["ekf"].contained < 0.2
+    with pytest.raises(ValueError, match="ekf_matched"):
+        cal.run_once(2, 0, ("ekf_matched",), joint_readings=True)
+
+
+@pytest.mark.parametrize("remainder", ["structured", "appendix-c"])
+def test_joint_readings_keep_worst_case_truths(remainder):
+    """True states on the prior's boundary, the reading vector's noise on the unit sphere: the
+    joint update with the stacked remainder keeps every one (the same check as above)."""
+    rng, prior = sonar_case(2)
+    process = cal.ChainedUnicycle()
+    kept = 0
+    for xi in boundary_points(prior, rng, 20):
+        v = rng.normal(size=2)
+        v /= np.linalg.norm(v)
+        y = np.array([cal.true_range(cal.from_chained(xi), w) for w in (1, 2)]) + cal.D_BOUND_M * v * (1 - 1e-9)
+        filt = EllipsoidalFilter(process, prior)
+        assert filt.update(y, cal.SonarReadings((1, 2), remainder)).ok
+        kept += filt.state.ellipsoid.contains(xi)
+    assert kept == 20

@@ -151,6 +151,40 @@ class SonarWallReading:
         return Remainder(np.array([[lvalue]]), np.array([[1.0, 0.0, 0.0]]))
 
 
+@dataclass(frozen=True)
+class SonarReadings:
+    """All readings of one measurement time as one datum: y = h(xi) + D v with D = 0.05 I and
+    ||v|| <= 1 on the vector of readings (the paper's "D = 0.05 I" read literally: one norm bound
+    for the vector, as for w), instead of |v_i| <= 1 per reading.
+
+    Remainder: each reading's is L_i p_i with |p_i| <= ||W (x - x_hat)|| (the same W for all,
+    ``SonarWallReading.remainder``), so the stack is diag(L_i) p with ||p|| <= sqrt(m) ||W (x - x_hat)||.
+    """
+
+    walls: tuple[int, ...]
+    remainder_kind: str = "structured"
+
+    def _parts(self) -> list[SonarWallReading]:
+        return [SonarWallReading(w, self.remainder_kind) for w in self.walls]
+
+    def linearize(self, x):
+        hs, cs = zip(*(part.linearize(x) for part in self._parts()), strict=True)
+        return np.concatenate(hs), np.vstack(cs)
+
+    def noise(self):
+        return np.eye(len(self.walls)) * D_BOUND_M
+
+    def residual(self, y, y_hat):
+        return np.atleast_1d(y) - np.atleast_1d(y_hat)
+
+    def remainder(self, ellipsoid: Ellipsoid) -> Remainder | None:
+        parts = [part.remainder(ellipsoid) for part in self._parts()]
+        if any(r is None for r in parts):
+            return None
+        lvalues = [float(r.L[0, 0]) for r in parts]
+        return Remainder(np.diag(lvalues), math.sqrt(len(parts)) * parts[0].W * (1 + 1e-12))
+
+
 def true_range(x: np.ndarray, wall: int) -> float:
     alpha, d = WALLS[wall]
     return d - (math.cos(alpha) * x[0] + math.sin(alpha) * x[1])
@@ -203,11 +237,16 @@ _REMAINDER_OF = {"robust": "structured", "robust_appendix_c": "appendix-c", "rob
 
 def run_once(
     sim: int, seed: int, methods: tuple[str, ...] = ("robust", "ekf"), v_max_mps: float = V_MAX_MPS,
-    p0_diag: tuple[float, float, float] = P0_DIAG,
+    p0_diag: tuple[float, float, float] = P0_DIAG, joint_readings: bool = False,
 ) -> tuple[dict[str, MethodResult], RunTrace]:
     """One 120-step run of simulation ``sim`` (1 or 2); every method sees the same data.
     ``v_max_mps``: the nominal path's top speed (how far it goes from the origin); ``p0_diag``:
-    the initial set's diag(P0) (heading rad^2, positions m^2)."""
+    the initial set's diag(P0) (heading rad^2, positions m^2); ``joint_readings``: the readings
+    of a measurement time are one datum with ||v|| <= 1 (``SonarReadings``; simulation 2 then
+    draws v uniformly in the part of the unit ball with v >= 0), else one slab each, |v_i| <= 1.
+    The EKF takes them one by one either way (the same for its diagonal R)."""
+    if joint_readings and "ekf_matched" in methods:
+        raise ValueError("run_once: ekf_matched tunes R to per-reading noise; not with joint_readings")
     if sim not in (1, 2):
         raise ValueError(f"sim must be 1 or 2, got {sim}")
     rng = np.random.default_rng(seed)
@@ -241,15 +280,23 @@ def run_once(
         x = from_chained(xi)
         readings = []
         if (k + 1) % UPDATE_EVERY == 0:
-            for wall in valid_readings(x):
-                readings.append((wall, true_range(x, wall) + D_BOUND_M * _draw_scalar(rng, sim)))
+            walls = valid_readings(x)
+            if joint_readings:
+                noise = rng.normal(0.0, 1.0 / 3.5, len(walls)) if sim == 1 else _draw_ball(rng, len(walls), 2)
+            else:
+                noise = [_draw_scalar(rng, sim) for _ in walls]
+            readings = [(w, true_range(x, w) + D_BOUND_M * float(v)) for w, v in zip(walls, noise, strict=True)]
         truth.append(xi.copy())
         nominal.append(nominal_xi.copy())
         for name, filt in filters.items():
             t0 = time.perf_counter()
             filt.predict(PERIOD_S, (nu, omega))
-            for wall, y in readings:
-                filt.update(np.array([y]), SonarWallReading(wall, _REMAINDER_OF.get(name, "none")))
+            if joint_readings and readings and not name.startswith("ekf"):
+                walls = tuple(w for w, _ in readings)
+                filt.update(np.array([y for _, y in readings]), SonarReadings(walls, _REMAINDER_OF.get(name, "none")))
+            else:
+                for wall, y in readings:
+                    filt.update(np.array([y]), SonarWallReading(wall, _REMAINDER_OF.get(name, "none")))
             elapsed[name] += time.perf_counter() - t0
             est = filt.state if name.startswith("ekf") else filt.state.ellipsoid
             sets[name].append(est)
@@ -315,12 +362,13 @@ class Summary:
 
 
 def monte_carlo(sim: int, seed: int, runs: int, methods: tuple[str, ...], v_max_mps: float = V_MAX_MPS,
-                p0_diag: tuple[float, float, float] = P0_DIAG) -> tuple[Summary, RunTrace]:  # fmt: skip
+                p0_diag: tuple[float, float, float] = P0_DIAG,
+                joint_readings: bool = False) -> tuple[Summary, RunTrace]:  # fmt: skip
     """``runs`` runs with seeds seed, seed+1, ...; the trace is the first run's."""
     per_method: dict[str, list[MethodResult]] = {m: [] for m in methods}
     first_trace = None
     for r in range(runs):
-        results, trace = run_once(sim, seed + r, methods, v_max_mps, p0_diag)
+        results, trace = run_once(sim, seed + r, methods, v_max_mps, p0_diag, joint_readings)
         if first_trace is None:
             first_trace = trace
         for m, res in results.items():
