@@ -1,12 +1,14 @@
 """Figures for docs/results.md: Calafiore 2005 Fig. 4-5 redrawn from one seeded run.
 
-    pip install matplotlib && python benchmarks/calafiore_figures.py [--sim 2] [--seed 0]
+    pip install matplotlib && python benchmarks/calafiore_figures.py [--sim 2] [--seed 0] [--v-max 0.2]
+        [--readings each|joint]
 
 (a) Positions relative to the nominal path at the update instants: the truth (crosses), the
 guaranteed set, the paper's L_c = 0 set and the EKF's 99 % ellipsoid, each drawn as the hull of
 the positions of points on the ellipsoid's surface. (b) Heading theta relative to the nominal
 heading: the truth and each method's interval (the ellipsoid's shadow on theta), over time.
-Writes docs/figures/calafiore_sim<N>.png.
+Writes docs/figures/calafiore_sim<N>.png (with a non-default ``--v-max`` or ``--readings``:
+calafiore_sim<N>_v<V>_<readings>.png).
 """
 
 from __future__ import annotations
@@ -34,8 +36,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim", type=int, default=2, choices=(1, 2))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--v-max", type=float, default=cal.V_MAX_MPS, help="the nominal path's top speed (m/s)")
+    parser.add_argument("--readings", choices=("each", "joint"), default="each", help="as hilloc ellipsoid's")
     args = parser.parse_args()
-    _results, trace = cal.run_once(args.sim, args.seed, tuple(STYLE))
+    _results, trace = cal.run_once(args.sim, args.seed, tuple(STYLE), args.v_max,
+                                   joint_readings=args.readings == "joint")  # fmt: skip
     fig, (ax_xy, ax_th) = plt.subplots(1, 2, figsize=(13, 5))
     steps = range(cal.UPDATE_EVERY - 1, cal.HORIZON_STEPS, cal.UPDATE_EVERY * 2)
     for k in steps:
@@ -47,7 +52,8 @@ def main() -> None:
         ax_xy.plot(truth[0] + k / 10, truth[1], "kx", label="truth" if k == steps[0] else None)
     ax_xy.set_xlabel("x1 - nominal (m), successive updates shifted by k / 10 m")
     ax_xy.set_ylabel("x2 - nominal (m)")
-    ax_xy.set_title(f"simulation {args.sim}: position sets at every other update")
+    ax_xy.set_title(f"simulation {args.sim} (nu_max {args.v_max} m/s, readings {args.readings}): "
+                    "position sets at every other update")  # fmt: skip
     ax_xy.legend(loc="upper left", fontsize=8)
     ax_xy.set_aspect("equal", adjustable="datalim")
     t = np.arange(1, cal.HORIZON_STEPS + 1) * cal.PERIOD_S
@@ -63,7 +69,9 @@ def main() -> None:
     ax_th.set_ylabel("theta - nominal (deg)")
     ax_th.set_title("heading intervals")
     ax_th.legend(loc="upper left", fontsize=8)
-    out = Path("docs/figures") / f"calafiore_sim{args.sim}.png"
+    default = args.v_max == cal.V_MAX_MPS and args.readings == "each"
+    suffix = "" if default else f"_v{args.v_max:g}_{args.readings}"
+    out = Path("docs/figures") / f"calafiore_sim{args.sim}{suffix}.png"
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     print(f"wrote {out}")
