@@ -591,7 +591,10 @@ class _DeviceMonitor:
             parts.append(f"{name} {state}")
         inside = f"{summary.marker_contained}/{summary.checked}" if summary.checked else "-"
         empty = self.session.pipeline.reinitializations
-        return f"{' '.join(parts)} | steps {summary.steps}, truth inside {inside}, empty sets {empty}"
+        others = ""
+        if self.session.side:  # e.g. "; ellipsoid 790/790, ekf 612/790"
+            others = "".join(f"; {name} {t.contained}/{t.checked}" for name, t in self.session.side.tallies.items())
+        return f"{' '.join(parts)} | steps {summary.steps}, truth inside {inside}, empty sets {empty}{others}"
 
 
 def run_live(
