@@ -233,3 +233,30 @@ def test_valet_takes_the_ekf_and_says_why_not_the_ellipsoid(capsys):
     assert main(["valet", "--estimators", "polytope,ellipsoid"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "latent correspondence" in err
+
+
+def test_side_estimators_follow_the_pipelines_timing_rules():
+    from hilloc.config import load_calibration, load_hardware
+    from hilloc.live.comparison import SideEstimators
+
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    side = SideEstimators(("polytope", "ellipsoid", "ekf"), hardware, calibration, max_lag_s=1.0)
+    assert side.names == ("ellipsoid", "ekf")
+    c = calibration.lidars[0]
+    marker = np.array([0.15, -0.65])
+    d = marker - np.array([c.x_m, c.y_m])
+    det = Detection(math.atan2(d[1], d[0]) - c.heading_rad, float(np.hypot(*d)))
+    # first, newer, late by 0.1 s, 2.2 s too late: the sets' time stays the newest batch's
+    for step, (t, sets_time) in enumerate(((10.0, 10.0), (10.2, 10.2), (10.1, 10.2), (8.0, 10.2)), start=1):
+        side.collect(0, t, [det])
+        steps = side.run(step)
+        assert [s.name for s in steps] == ["ellipsoid", "ekf"] and all(s.ok for s in steps)
+        assert side.time_s == sets_time and all(s.time_s == sets_time for s in steps)
+    tally = side.tallies["ellipsoid"]
+    assert (tally.steps, tally.late_folded, tally.too_late, tally.faults) == (4, 1, 1, 0)
+    assert side.run(5) == []  # nothing was folded since
+    verdicts = side.judge(1, None, 0.1)
+    assert verdicts == [] and tally.unchecked == 1 and 1 not in side._pending
+    side.forget()
+    assert not side._pending and tally.unchecked == 4

@@ -29,7 +29,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hilloc.config import Calibration, Hardware
-from hilloc.estimators.ellipsoidal_lab import EkfLabLocalizer, EllipsoidalLabLocalizer, ball_around, lidar_pose_of
+from hilloc.estimators.ellipsoidal_lab import (
+    EkfLabLocalizer,
+    EllipsoidalLabLocalizer,
+    LabStepStatus,
+    ball_around,
+    lidar_pose_of,
+)
 from hilloc.estimators.ellipsoids import Ellipsoid
 from hilloc.estimators.types import Detection
 from hilloc.evaluation.ellipsoid_truth import judge_ellipse
@@ -189,17 +195,17 @@ class SideEstimators:
         late_by = None
         if self.time_s is not None and t < self.time_s:
             late_by = _elapsed_at_most(self.time_s, t)
-            if late_by > self.max_lag_s:
-                for tally in self.tallies.values():
-                    tally.too_late += 1
-                return []
+        too_late = late_by is not None and late_by > self.max_lag_s
         dt = None if self.time_s is None or late_by is not None else _elapsed_at_most(t, self.time_s)
         if late_by is None:
             self.time_s = t
         steps = []
         for name, estimator in self.estimators.items():
             t0 = time.perf_counter()
-            if late_by is not None:
+            if too_late:  # left out, as the pipeline does; the step shows the sets as they are
+                status = LabStepStatus(True)
+                self.tallies[name].too_late += 1
+            elif late_by is not None:
                 status = estimator.fold_late({index: detections}, late_by)
             else:
                 if dt is not None:
@@ -209,7 +215,7 @@ class SideEstimators:
             tally = self.tallies[name]
             tally.steps += 1
             tally.faults += not status.ok
-            tally.late_folded += late_by is not None and status.ok
+            tally.late_folded += late_by is not None and not too_late and status.ok
             ellipse = estimator.state.ellipsoid if name == "ellipsoid" else estimator.state
             tally.areas_m2.append(ellipse.volume_2d())
             tally.step_times_s.append(spent)
