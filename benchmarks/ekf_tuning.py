@@ -1,11 +1,13 @@
-"""The lab EKF's containment and area for several Q and R conversions, replayed on one raw log.
+"""The lab EKF's containment and area for several motion models and Q, replayed on one raw log.
 
-    python benchmarks/ekf_tuning.py LOG.mcap [--motion 3.5,1.414,1,0.7] [--measurement 3.5]
+    python benchmarks/ekf_tuning.py LOG.mcap [--accel 0.01,0.02,0.05,0.1] [--walk 3.5,1.414]
 
-Each run is `hilloc replay LOG --estimators polytope,ekf` with the EKF's (motion, measurement)
-bound / sigma set (``EkfLabLocalizer(bound_to_sigma=...)``; the default is (sqrt 2, 3.5),
-Calafiore's conversion is (3.5, 3.5)). Prints, per setting, the steps the ground truth decided,
-the fraction of them inside the 99 % ellipse, the undecided steps and the mean area.
+Each run is `hilloc replay LOG --estimators polytope,ekf` with the EKF set up as given
+(``EkfLabLocalizer``): a nearly-constant-velocity model with white acceleration sigma_a
+(``--accel``, m/s^2; the default is v_max / 5 s), or a random walk with v_max dt = k sigma
+(``--walk``; Calafiore's conversion is k = 3.5); R is Calafiore's (bound = 3.5 sigma) in all.
+Prints, per setting, the steps the ground truth decided, the fraction of them inside the 99 %
+ellipse, the undecided steps and the mean area.
 """
 
 from __future__ import annotations
@@ -19,11 +21,11 @@ from hilloc.estimators import ellipsoidal_lab
 from hilloc.live.service import replay
 
 
-def run(log: Path, motion: float, measurement: float) -> dict:
+def run(log: Path, **setup) -> dict:
     original = ellipsoidal_lab.EkfLabLocalizer.__init__
 
-    def tuned(self, lidars, max_speed_mps, mean, covariance, bound_to_sigma=None):
-        original(self, lidars, max_speed_mps, mean, covariance, (motion, measurement))
+    def tuned(self, lidars, max_speed_mps, mean, covariance, **_ignored):
+        original(self, lidars, max_speed_mps, mean, covariance, **setup)
 
     with mock.patch.object(ellipsoidal_lab.EkfLabLocalizer, "__init__", tuned), tempfile.TemporaryDirectory() as tmp:
         summary, *_ = replay(log, Path(tmp) / "r.rrd", estimators=("polytope", "ekf"))
@@ -33,18 +35,19 @@ def run(log: Path, motion: float, measurement: float) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("log", type=Path)
-    parser.add_argument("--motion", default="3.5,1.414,1,0.7", help="motion bound / sigma values")
-    parser.add_argument("--measurement", default="3.5", help="measurement bound / sigma values")
+    parser.add_argument("--accel", default="0.01,0.02,0.05,0.1", help="constant-velocity sigma_a values (m/s^2)")
+    parser.add_argument("--walk", default="3.5,1.414", help="random-walk k values (v_max dt = k sigma)")
     args = parser.parse_args()
+    settings = [(f"random walk, k = {k}", {"motion": "random-walk", "bound_to_sigma": (float(k), 3.5)})
+                for k in args.walk.split(",") if k]  # fmt: skip
+    settings += [(f"constant velocity, sigma_a = {a}", {"accel_sigma_mps2": float(a)})
+                 for a in args.accel.split(",") if a]  # fmt: skip
     print(f"{args.log}: EKF 99 % ellipse")
-    print(f"{'Q: bound/sigma':>15s} {'R: bound/sigma':>15s} {'decided':>8s} {'contained':>10s} {'undecided':>10s} "
-          f"{'mean area (m2)':>15s}")  # fmt: skip
-    for measurement in (float(v) for v in args.measurement.split(",")):
-        for motion in (float(v) for v in args.motion.split(",")):
-            e = run(args.log, motion, measurement)
-            share = e["contained"] / e["checked"] if e["checked"] else float("nan")
-            print(f"{motion:15.3f} {measurement:15.3f} {e['checked']:8d} {100 * share:9.1f}% {e['undecided']:10d} "
-                  f"{e['area_m2']['mean']:15.4f}")  # fmt: skip
+    print(f"{'EKF':36s} {'decided':>8s} {'contained':>10s} {'undecided':>10s} {'mean area (m2)':>15s}")
+    for label, setup in settings:
+        e = run(args.log, **setup)
+        share = e["contained"] / e["checked"] if e["checked"] else float("nan")
+        print(f"{label:36s} {e['checked']:8d} {100 * share:9.1f}% {e['undecided']:10d} {e['area_m2']['mean']:15.4f}")
 
 
 if __name__ == "__main__":

@@ -200,3 +200,18 @@ def test_on_the_pipelines_detections_in_completion_order():
         folds += 1
     assert folds > 80 and late > 10
     assert ell.state.ellipsoid.volume_2d() < 0.1
+
+
+def test_ekf_motion_models():
+    rng = np.random.default_rng(7)
+    path = omni_walk((0.15, -0.65), 100, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
+    for motion in ("constant-velocity", "random-walk"):
+        ekf = EkfLabLocalizer(lidars(), lab.MAX_SPEED_MPS, np.array([0.15, -0.65]), np.eye(2) * 0.01, motion=motion)
+        assert ekf.filter.mean.size == (4 if motion == "constant-velocity" else 2)
+        for k in range(1, 101):
+            i = k % 3
+            ekf.predict(lab.SCAN_PERIOD_S)
+            ekf.update({i: [detect(lab.LIDAR_POSES[i], path[k], lab.BEARING_BOUND_RAD, lab.RANGE_BOUND_M, rng)]})
+        assert np.linalg.norm(ekf.state.center - path[100]) < 0.1 and ekf.state.dim == 2
+    with pytest.raises(ValueError, match="motion"):
+        EkfLabLocalizer(lidars(), lab.MAX_SPEED_MPS, np.zeros(2), np.eye(2), motion="ballistic")

@@ -18,11 +18,11 @@ The state is the marker's position (x, y) on an omnidirectional robot (Li et al.
   the set is intersected with a disk covering the detection's annular sector instead.
 The EKF takes the same data, and picks the detection nearest in Mahalanobis distance (standard
 gating; no guarantee). R is Calafiore's (bound = 3.5 sigma: the calibrated bounds are maxima
-over thousands of detections). Q is matched to the motion: a robot driving at v_max in a
-direction the filter does not know moves by v_max dt in a uniformly random direction, whose
-covariance is (v_max dt)^2 / 2 I (bound / sigma = sqrt 2). Calafiore's Q (bound = 3.5 sigma,
-``bound_to_sigma=(3.5, 3.5)``) is a random walk 2.5 times too tight for a robot that keeps its
-velocity for seconds: its 99 % ellipse then misses the truth at most steps (docs/results.md).
+over thousands of detections). Its motion model is the tracking community's for a target
+without odometry, nearly constant velocity (state (x, y, vx, vy), white acceleration of
+sigma_a = v_max / 5 s): a robot keeps its velocity for seconds, which a random walk cannot
+represent. The random walk (``motion="random-walk"``, Q = (v_max dt / k)^2 I; Calafiore's
+conversion k = 3.5) lags behind such a robot and its 99 % ellipse misses it (docs/results.md).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hilloc.estimators.ekf import ExtendedKalmanFilter
+from hilloc.estimators.ekf import ExtendedKalmanFilter, confidence_radius
 from hilloc.estimators.ellipsoidal import (
     EllipsoidalConfig,
     EllipsoidalFilter,
@@ -333,31 +333,103 @@ def _provably_inconsistent(prior: Ellipsoid, y: float, model: _Scalar) -> bool:
     return abs(innovation) > (model.half_width + prior.half_width(c[0]) + extra) * (1 + 1e-12)
 
 
+@dataclass(frozen=True)
+class NearlyConstantVelocity:
+    """The tracking community's model for a target without odometry: state (x, y, vx, vy),
+    p+ = p + v dt, v+ = v + a dt with white acceleration of sigma_a per axis, so per axis
+    Q = sigma_a^2 [[dt^3 / 3, dt^2 / 2], [dt^2 / 2, dt]] (B with B B^T = Q, bound / sigma 1)."""
+
+    accel_sigma_mps2: float
+
+    def linearize(self, x, dt_s, control):
+        f = np.eye(4)
+        f[0, 2] = f[1, 3] = dt_s
+        q1 = self.accel_sigma_mps2**2 * np.array([[dt_s**3 / 3, dt_s**2 / 2], [dt_s**2 / 2, dt_s]])
+        q = np.zeros((4, 4))
+        q[np.ix_((0, 2), (0, 2))] = q[np.ix_((1, 3), (1, 3))] = q1
+        b = np.linalg.cholesky(q) if dt_s > 0 and self.accel_sigma_mps2 > 0 else np.zeros((4, 4))
+        return f @ np.asarray(x, dtype=float), f, b
+
+    def remainder(self, ellipsoid, dt_s, control):
+        return None
+
+
+@dataclass(frozen=True)
+class _PositionDatum:
+    """A lidar datum about the position part of a longer state (its Jacobian padded with zeros)."""
+
+    scalar: _Scalar
+    dim: int
+
+    @property
+    def half_width(self) -> float:
+        return self.scalar.half_width
+
+    def linearize(self, x):
+        h, c = self.scalar.linearize(np.asarray(x)[:2])
+        return h, np.hstack((c, np.zeros((1, self.dim - 2))))
+
+    def noise(self):
+        return self.scalar.noise()
+
+    def residual(self, y, y_hat):
+        return self.scalar.residual(y, y_hat)
+
+
 class EkfLabLocalizer:
-    """The EKF on the same data (nearest-neighbour gating among a lidar's detections)."""
+    """The EKF on the same data (nearest-neighbour gating among a lidar's detections).
+
+    ``motion``: "constant-velocity" (default; ``NearlyConstantVelocity`` with
+    ``accel_sigma_mps2``, default v_max / 5 s: the robot's velocity changes by its whole range
+    over seconds, not from one scan to the next) or "random-walk" (x+ = x + w, Q =
+    (v_max dt / k)^2 I with k = ``bound_to_sigma[0]``; Calafiore's conversion is k = 3.5).
+    R: bound / ``bound_to_sigma[1]`` (3.5, Calafiore's). ``state`` is the 99 % ellipse of the
+    position (chi-square r for 2 degrees of freedom)."""
 
     def __init__(self, lidars: Sequence[LidarPose], max_speed_mps: float, mean, covariance,
-                 bound_to_sigma: tuple[float, float] = EKF_BOUND_TO_SIGMA) -> None:  # fmt: skip
-        """``bound_to_sigma``: (motion, measurement) bound / sigma (see the module doc)."""
+                 bound_to_sigma: tuple[float, float] = EKF_BOUND_TO_SIGMA, motion: str = "constant-velocity",
+                 accel_sigma_mps2: float | None = None) -> None:  # fmt: skip
+        if motion not in ("constant-velocity", "random-walk"):
+            raise ValueError(f"EkfLabLocalizer: motion must be constant-velocity or random-walk, got {motion!r}")
         self.lidars = tuple(lidars)
-        self.filter = ExtendedKalmanFilter(OmnidirectionalProcess(max_speed_mps), mean, covariance,
-                                           bound_to_sigma=bound_to_sigma[0],
+        self.dim = 4 if motion == "constant-velocity" else 2
+        self.max_speed_mps = max_speed_mps
+        if motion == "constant-velocity":
+            sigma_a = accel_sigma_mps2 if accel_sigma_mps2 is not None else max_speed_mps / 5.0
+            process, motion_to_sigma = NearlyConstantVelocity(sigma_a), 1.0
+        else:
+            process, motion_to_sigma = OmnidirectionalProcess(max_speed_mps), bound_to_sigma[0]
+        self.radius = confidence_radius(0.99, 2)
+        self.filter = ExtendedKalmanFilter(process, *self._full(mean, covariance), bound_to_sigma=motion_to_sigma,
                                            measurement_bound_to_sigma=bound_to_sigma[1])  # fmt: skip
+
+    def _full(self, mean, covariance) -> tuple[np.ndarray, np.ndarray]:
+        """A position mean and covariance extended by a velocity at rest, sigma v_max / sqrt 2
+        per axis (a robot at full speed in an unknown direction), uncorrelated."""
+        m, p = np.zeros(self.dim), np.zeros((self.dim, self.dim))
+        m[:2], p[:2, :2] = np.asarray(mean, dtype=float)[:2], np.asarray(covariance, dtype=float)[:2, :2]
+        if self.dim == 4:
+            p[2:, 2:] = np.eye(2) * self.max_speed_mps**2 / 2
+        return m, p
 
     @property
     def state(self) -> Ellipsoid:
-        """The 99 % confidence ellipsoid E(mean, r^2 P)."""
-        return self.filter.state
+        """The position's 99 % confidence ellipse E(mean, r^2 P), r^2 = chi-square(0.99, 2)."""
+        return Ellipsoid(self.filter.mean[:2], self.radius**2 * self.filter.covariance[:2, :2])
 
     def predict(self, dt_s: float, control=None) -> None:
         self.filter.predict(dt_s, control)
 
     def restore(self, state: Ellipsoid) -> None:
-        """Back to an earlier ``state`` (mean and covariance recovered from it)."""
-        self.filter.reset(state.center, state.shape / self.filter.radius**2)
+        """Position back to an earlier ``state`` (mean and covariance recovered from it; the
+        velocity, if any, kept and its correlation with the position dropped)."""
+        m, p = self.filter.mean, self.filter.covariance
+        m[:2], p[:2, :2] = state.center, state.shape / self.radius**2
+        p[:2, 2:] = p[2:, :2] = 0.0
+        self.filter.reset(m, p)
 
     def reinitialize(self, mean, covariance) -> None:
-        self.filter.reset(mean, covariance)
+        self.filter.reset(*self._full(mean, covariance))
 
     def fold_late(self, detections_by_sensor: Mapping[int, Sequence[Detection]], lag_s: float) -> LabStepStatus:
         """An EKF has no sound way back in time: late detections are applied as if current
@@ -365,7 +437,7 @@ class EkfLabLocalizer:
         return self.update(detections_by_sensor)
 
     def outline(self, samples: int = 64) -> np.ndarray:
-        """The confidence ellipsoid's boundary, (samples + 1, 2), for drawing."""
+        """The confidence ellipse's boundary, (samples + 1, 2), for drawing."""
         return self.state.outline(samples)
 
     def judge(self, truth_xy) -> LabJudgement:
@@ -380,16 +452,17 @@ class EkfLabLocalizer:
             lidar = self.lidars[i]
             best = min(dets, key=lambda d: self._distance(lidar, d))
             for y, model in _plain_data(lidar, best):
-                self.filter.update(np.array([y]), model)
+                self.filter.update(np.array([y]), _PositionDatum(model, self.dim))
             used += 1
         return LabStepStatus(True, used)
 
     def _distance(self, lidar: LidarPose, det: Detection) -> float:
         total = 0.0
+        position, covariance = self.filter.mean[:2], self.filter.covariance[:2, :2]
         for y, model in _plain_data(lidar, det):
-            h, c = model.linearize(self.filter.mean)
+            h, c = model.linearize(position)
             sigma = model.half_width / self.filter.measurement_bound_to_sigma
-            s = float(c[0] @ self.filter.covariance @ c[0]) + sigma**2
+            s = float(c[0] @ covariance @ c[0]) + sigma**2
             total += float(model.residual(np.array([y]), h)[0]) ** 2 / s
         return total
 
