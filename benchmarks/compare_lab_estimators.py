@@ -1,6 +1,7 @@
 """The polytope localizer, the ellipsoidal filter and the EKF on the same simulated lab detections.
 
     python benchmarks/compare_lab_estimators.py [--steps N] [--seeds S] [--mode uniform|extreme]
+        [--ekf-motion constant-velocity|random-walk]
 
 Li et al.'s lab (Sec. 6.5, ``hilloc.simulation.lab``): three lidars whose calibrated poses are
 off by up to the stated uncertainty (+-1 cm, +-0.5 deg), one marker on an omnidirectional robot
@@ -23,7 +24,7 @@ from hilloc.simulation import lab
 from hilloc.simulation.world import Pose2D, detect, omni_walk
 
 
-def run(steps: int, seed: int, mode: str) -> dict[str, dict[str, list[float]]]:
+def run(steps: int, seed: int, mode: str, ekf_motion: str = "constant-velocity") -> dict[str, dict[str, list[float]]]:
     rng = np.random.default_rng(seed)
     path = omni_walk((0.15, -0.65), steps, lab.SCAN_PERIOD_S, lab.MAX_SPEED_MPS, lab.DRIVE_REGION, rng)
     u, du = lab.POSITION_UNCERTAINTY_M, lab.HEADING_UNCERTAINTY_RAD
@@ -37,7 +38,8 @@ def run(steps: int, seed: int, mode: str) -> dict[str, dict[str, list[float]]]:
     estimators = {
         "polytope": lab.localizer(),
         "ellipsoid": EllipsoidalLabLocalizer(lidars, lab.MAX_SPEED_MPS, ball_around([(x0, y0), (x1, y1)])),
-        "ekf": EkfLabLocalizer(lidars, lab.MAX_SPEED_MPS, np.array([0.15, -0.65]), np.eye(2) * (1.0 / 3.5) ** 2),
+        "ekf": EkfLabLocalizer(lidars, lab.MAX_SPEED_MPS, np.array([0.15, -0.65]), np.eye(2) * (1.0 / 3.5) ** 2,
+                               motion=ekf_motion),
     }
     out = {name: {"inside": [], "area": [], "ms": []} for name in estimators}
     for k in range(1, steps + 1):
@@ -65,10 +67,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--mode", choices=("uniform", "extreme"), default="uniform")
+    parser.add_argument("--ekf-motion", choices=("constant-velocity", "random-walk"), default="constant-velocity")
     args = parser.parse_args()
     merged: dict[str, dict[str, list[float]]] = {}
     for seed in range(args.seeds):
-        for name, parts in run(args.steps, seed, args.mode).items():
+        for name, parts in run(args.steps, seed, args.mode, args.ekf_motion).items():
             for key, values in parts.items():
                 merged.setdefault(name, {}).setdefault(key, []).extend(values)
     print(f"simulated lab, {args.seeds} seeds x {args.steps} scans, noise {args.mode}")
