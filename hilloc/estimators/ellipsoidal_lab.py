@@ -44,7 +44,8 @@ from hilloc.estimators.ellipsoidal import (
 from hilloc.estimators.ellipsoids import Ellipsoid, intersect_ellipsoids
 from hilloc.estimators.types import Detection
 
-#: The EKF's (motion, measurement) bound / sigma (see the module doc).
+#: The EKF's (random-walk motion, measurement) bound / sigma: v_max dt = sqrt 2 sigma (a move of v_max dt in
+#: a random direction), Calafiore's 3.5 for the data.
 EKF_BOUND_TO_SIGMA = (math.sqrt(2.0), 3.5)
 
 

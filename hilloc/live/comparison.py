@@ -39,7 +39,7 @@ from hilloc.estimators.ellipsoidal_lab import (
 from hilloc.estimators.ellipsoids import Ellipsoid
 from hilloc.estimators.types import Detection
 from hilloc.evaluation.ellipsoid_truth import judge_ellipse
-from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth
+from hilloc.evaluation.truth import INSIDE, OUTSIDE, UNDECIDED, GroundTruth
 from hilloc.live.pipeline import _elapsed_at_most
 
 ESTIMATORS = ("polytope", "ellipsoid", "ekf")
@@ -65,7 +65,8 @@ def parse_estimators(text: str) -> tuple[str, ...]:
 
 @dataclass
 class Tally:
-    """One estimator's counts over a run."""
+    """One estimator's counts over a run (``record`` a step's verdict: INSIDE, OUTSIDE,
+    UNDECIDED, or None when no truth decides it)."""
 
     steps: int = 0
     checked: int = 0
@@ -83,7 +84,7 @@ class Tally:
         if verdict is None:
             self.unchecked += 1
             return
-        if verdict == "undecided":
+        if verdict == UNDECIDED:
             self.undecided += 1
             return
         self.checked += 1
