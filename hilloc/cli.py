@@ -76,9 +76,10 @@ def _live(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from hilloc.config import ConfigError
-    from hilloc.live.service import SessionNameError, run_live, session_paths
+    from hilloc.live.service import SessionNameError, check_estimators, run_live, session_paths
 
     try:
+        estimators = _estimator_names(args)
         recordings = Path(args.recordings or default_path("recordings"))
         if recordings.exists() and not recordings.is_dir():
             raise ConfigError(f"--recordings {recordings}: a file, expected a folder for the session's files")
@@ -101,7 +102,8 @@ def _live(args: argparse.Namespace) -> int:
                               "with the endpoints of the nodes (or try --sim)")  # fmt: skip
         if args.session:
             session_paths(recordings, args.session)  # refused before any device is opened
-    except (ConfigError, SessionNameError) as e:
+        check_estimators(hardware, estimators)
+    except (ConfigError, SessionNameError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
     from hilloc.transport.zenoh_bus import TransportError
@@ -115,7 +117,7 @@ def _live(args: argparse.Namespace) -> int:
             transport=args.transport,
             summary_json=Path(args.summary_json) if args.summary_json else None, sim_rotation_hz=args.sim_rotation_hz,
             log_part_bytes=int(args.log_part_mb * 2**20), rrd_part_s=60 * args.rrd_part_minutes,
-            viewer_url=args.viewer_url,
+            viewer_url=args.viewer_url, estimators=estimators,
         )  # fmt: skip
     except TransportError as e:
         print(f"hilloc: {e}", file=sys.stderr)
@@ -179,9 +181,11 @@ def _replay(args: argparse.Namespace) -> int:
             return 2
     out = Path(args.out) if args.out else logs[0].with_name(logs[0].stem + "-replay.rrd")
     try:
+        estimators = _estimator_names(args)
         replay(logs if len(logs) > 1 else logs[0], out, args.hardware, args.calibration, out=sys.stdout,
                out_log=Path(args.out_log) if args.out_log else None,
-               summary_json=Path(args.summary_json) if args.summary_json else None)  # fmt: skip
+               summary_json=Path(args.summary_json) if args.summary_json else None,
+               estimators=estimators)  # fmt: skip
     except (ConfigError, ValueError) as e:
         print(f"hilloc: {e}", file=sys.stderr)
         return 2
@@ -265,7 +269,16 @@ def _probe(args: argparse.Namespace) -> int:
 def _valet(args: argparse.Namespace) -> int:
     from hilloc.evaluation.valet import run_valet, summarize
 
-    steps = run_valet(args.steps, args.seed, args.particles, rrd_path=args.rrd)
+    names = tuple(n.strip() for n in args.estimators.split(","))
+    unknown = [n for n in names if n not in ("polytope", "fastslam", "ekf")]
+    if unknown:
+        why = {"ellipsoid": "the car's four markers are identical (latent correspondence), and the ellipsoidal "
+               "filter takes data whose marker is known; a sound update over unknown matchings needs one "
+               "ellipsoid per matching (not built)"}  # fmt: skip
+        print(f"hilloc: valet --estimators: {unknown[0]!r}: "
+              + why.get(unknown[0], "unknown; known: polytope, fastslam, ekf"), file=sys.stderr)  # fmt: skip
+        return 2
+    steps = run_valet(args.steps, args.seed, args.particles, rrd_path=args.rrd, estimators=names)
     for line in summarize(steps):
         print(line)
     if args.rrd:
@@ -278,7 +291,8 @@ def _ellipsoid(args: argparse.Namespace) -> int:
 
     from hilloc.simulation.calafiore import monte_carlo, write_rrd
 
-    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf", "ekf_matched")
+    joint = args.readings == "joint"
+    methods = ("robust", "robust_appendix_c", "robust_paper_lc0", "ekf") + (() if joint else ("ekf_matched",))
     labels = {
         "robust": "robust, L_c bounded (guaranteed)",
         "robust_appendix_c": "robust, L_c by Appendix C norm",
@@ -286,8 +300,12 @@ def _ellipsoid(args: argparse.Namespace) -> int:
         "ekf": "EKF, 99 % ellipsoid (r = 3.5)",
         "ekf_matched": "EKF, Q and R of the true noise, 99 %",
     }
-    summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods)
-    print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..)")
+    heading_sd, position_sd = args.p0_sd
+    summary, trace = monte_carlo(args.sim, args.seed, args.runs, methods, args.v_max,
+                                 (heading_sd**2, position_sd**2, position_sd**2), joint)  # fmt: skip
+    print(f"Calafiore 2005 Sec. IV, simulation {args.sim}: {args.runs} runs of 120 s (seeds {args.seed}..), "
+          f"nominal top speed {args.v_max} m/s, initial set semi-axes {heading_sd} rad, {position_sd} m, "
+          f"readings: {'one datum per time, ||v|| <= 1' if joint else 'one slab each, |v| <= 1'}")  # fmt: skip
     print(f"{'method':42s} {'RMS error (m)':>18s} {'contained':>16s} {'mean tr P':>18s} {'mean area (m2)':>18s} "
           f"{'ms/step':>14s}")  # fmt: skip
     for m in methods:
@@ -415,6 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
     live.add_argument("--summary-json", default=None, metavar="FILE",
                       help='write {"steps", "checked", "contained", "set_age_ms": {"median", "p99"}, '
                            '"step_ms": {"median", "p99"}, "dropped": {...}} to FILE at the end')  # fmt: skip
+    _estimators_option(live)
     live.set_defaults(handler=_live)
 
     node = commands.add_parser(
@@ -463,6 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also write a raw log: the input's channels and the recomputed /estimate/step")  # fmt: skip
     rep.add_argument("--summary-json", default=None, metavar="FILE",
                      help="write the summary as JSON (keys in docs/recording-format.md)")  # fmt: skip
+    _estimators_option(rep)
     rep.set_defaults(handler=_replay)
 
     cal = commands.add_parser(
@@ -514,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
     valet.add_argument("--seed", type=int, default=0)
     valet.add_argument("--particles", type=_positive_int, default=100, help="FastSLAM particles (default: 100)")
     valet.add_argument("--rrd", default=None, help="also record the run for Rerun (e.g. recordings/valet.rrd)")
+    valet.add_argument("--estimators", default="polytope,fastslam", metavar="NAMES",
+                       help="from polytope, fastslam, ekf (default: polytope,fastslam, which always run): ekf adds an "
+                       "EKF with nearest-neighbour association; not ellipsoid (latent correspondence)")  # fmt: skip
     valet.set_defaults(handler=_valet)
 
     ell = commands.add_parser(
@@ -526,6 +549,15 @@ def build_parser() -> argparse.ArgumentParser:
     ell.add_argument("--sim", type=int, choices=(1, 2), required=True)
     ell.add_argument("--seed", type=int, default=0, help="first seed (default: 0)")
     ell.add_argument("--runs", type=_positive_int, default=10, help="Monte Carlo runs (default: 10)")
+    ell.add_argument("--v-max", type=_positive_float, default=0.2, metavar="MPS",
+                     help="the nominal path's top speed nu_max, which the paper does not give (default: 0.2); the "
+                     "RMS errors scale with how far the path goes from the origin (docs/ellipsoidal.md)")  # fmt: skip
+    ell.add_argument("--readings", choices=("each", "joint"), default="each",
+                     help="each: every sonar reading its own datum, |v| <= 1 (default); joint: the readings of a "
+                     "time one datum with ||v|| <= 1, the paper's D = 0.05 I read literally (no matched-EKF row)")
+    ell.add_argument("--p0-sd", type=_positive_float, nargs=2, default=(0.02, 0.05), metavar=("RAD", "M"),
+                     help="the initial set's semi-axes in heading and in position, which the paper does not give "
+                     "(default: 0.02 rad, 0.05 m); the EKF starts with sigma = semi-axis / 3.5")  # fmt: skip
     ell.add_argument("--json", default=None, help="write the summary as JSON to this file")
     ell.add_argument("--rrd", default=None, help="record the first run for Rerun")
     ell.set_defaults(handler=_ellipsoid)
@@ -563,6 +595,23 @@ def build_parser() -> argparse.ArgumentParser:
     locate.add_argument("--json", default=None, metavar="FILE", help="also write the result as JSON")
     locate.set_defaults(handler=_locate)
     return parser
+
+
+def _estimators_option(parser: argparse.ArgumentParser) -> None:
+    """``--estimators polytope,ellipsoid,ekf`` (hilloc/live/comparison.py)."""
+    parser.add_argument(
+        "--estimators", default=None, metavar="NAMES",
+        help="comma-separated, from polytope, ellipsoid, ekf (default: polytope): run them side by side on the "
+        "same detections, each with its own sets in Rerun, containment line in the summary and entry under "
+        '"estimators" in --summary-json. The polytope always runs: its sets choose the sweep windows',
+    )  # fmt: skip
+
+
+def _estimator_names(args: argparse.Namespace) -> tuple[str, ...] | None:
+    """The parsed --estimators (None when not given); ValueError with a one-line message."""
+    from hilloc.live.comparison import parse_estimators
+
+    return None if args.estimators is None else parse_estimators(args.estimators)
 
 
 def _positive_float(text: str) -> float:
