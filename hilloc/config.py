@@ -44,6 +44,7 @@ class NatNetHardware:
     multicast_group: str | None
     up_axis: str
     robot_body: str
+    data_port: int = 1511  # where multicast frames arrive (Motive's default)
 
 
 @dataclass(frozen=True)
@@ -317,9 +318,12 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
         multicast_group=nn.text("multicast_group", None, expected="a multicast address or no entry for unicast"),
         up_axis=nn.choice("up_axis", ("y", "z"), "y"),
         robot_body=nn.text("robot_body", expected="the name of the robot's rigid body in Motive"),
+        data_port=int(nn.number("data_port", "a UDP port (1-65535)", low=1, default=1511)),
     )
     if natnet.command_port > 65535:
         raise nn.fail("command_port", "a UDP port (1-65535)", natnet.command_port)
+    if natnet.data_port > 65535:
+        raise nn.fail("data_port", "a UDP port (1-65535)", natnet.data_port)
     hardware = Hardware(
         path=path,
         lab_name=lab.text("name", "lab"),

@@ -211,7 +211,7 @@ def probe(hardware: Hardware, seconds: float, only: set[str] | None = None, dete
         nn = hardware.natnet
         mocap = NatNetReader((nn.server, nn.command_port), (nn.robot_body,), up_axis=nn.up_axis,
                              local_address=nn.local_address, multicast_group=nn.multicast_group,
-                             every_body=True).start()  # fmt: skip
+                             data_port=nn.data_port, every_body=True).start()  # fmt: skip
     result = ProbeResult(lidars, natnet)
     live_view = (out is not None and out.isatty()) if live_view is None else live_view
     try:

@@ -55,6 +55,12 @@ def edited(tmp_path, source: Path, old: str, new: str) -> Path:
             "command_port = 70000",
             "natnet.command_port: expected a UDP port (1-65535), got 70000",
         ),
+        (
+            "command_port = 1510",
+            "command_port = 1510\ndata_port = 0",
+            "natnet.data_port: expected a UDP port (1-65535), got 0",
+        ),
+        ("command_port = 1510", "command_port = 1510\ndata_prt = 1600", "natnet.data_prt: unknown key"),
     ],
 )
 def test_bad_hardware_fields_are_named(tmp_path, old, new, message):

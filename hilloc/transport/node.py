@@ -141,7 +141,8 @@ def natnet_node(hardware: Hardware, transport: TransportConfig, server: tuple[st
     clock = clock or NodeClock()
     reader = NatNetReader(server or (nn.server, nn.command_port), bodies or rigid_bodies(hardware), up_axis=nn.up_axis,
                           local_address=local_address or nn.local_address,
-                          multicast_group=None if server else nn.multicast_group, clock=clock.clock)  # fmt: skip
+                          multicast_group=None if server else nn.multicast_group, data_port=nn.data_port,
+                          clock=clock.clock)  # fmt: skip
     lab = transport.lab_id
     return reader, keys.mocap_key(lab), keys.clock_key(lab, "mocap"), mocap_message, clock
 

@@ -338,7 +338,7 @@ def open_readers(hardware: Hardware, transport: str = "usb", transport_config: T
         natnet = NatNetReader(
             (hardware.natnet.server, hardware.natnet.command_port), rigid_bodies(hardware),
             up_axis=hardware.natnet.up_axis, local_address=hardware.natnet.local_address,
-            multicast_group=hardware.natnet.multicast_group,
+            multicast_group=hardware.natnet.multicast_group, data_port=hardware.natnet.data_port,
         ).start()  # fmt: skip
         return Readers(lidars, natnet)
     if transport != "zenoh":
