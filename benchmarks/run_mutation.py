@@ -31,9 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SCOPES = {
     # The soundness-relevant core: every set operation, interval, arc, and the live fold.
     "core": {
-        "mutate": ["hilloc/geometry/*", "hilloc/live/pipeline.py"],
+        # The compiled kernels are not mutated in place (mutmut's trampolines do not compile
+        # under numba); the bit-for-bit tests of test_kernels.py see their reference twins'.
+        "mutate": ["hilloc/geometry/arc.py", "hilloc/geometry/interval.py", "hilloc/geometry/polygon.py",
+                   "hilloc/geometry/predicates.py", "hilloc/live/pipeline.py"],
         "tests": ["tests/test_mutants.py", "tests/test_interval.py", "tests/test_arc.py", "tests/test_polygon.py",
-                  "tests/test_soundness.py", "tests/test_pipeline.py"],
+                  "tests/test_kernels.py", "tests/test_soundness.py", "tests/test_pipeline.py"],
     },
     "estimators": {
         "mutate": ["hilloc/estimators/set_theoretic.py", "hilloc/estimators/motion.py",
