@@ -214,3 +214,19 @@ def test_a_valet_run_is_the_same_with_and_without_kernels(steps):
     with use_kernels(False):
         pure = run()
     assert compiled == pure
+
+
+def test_edge_lengths_outside_the_plain_range_are_scaled_and_close():
+    """The scaled branch of ``_edge_length`` (squares that would under- or overflow): within 2 ulps
+    of the exact length (60 digits), and the kernel's the reference's to the bit."""
+    import mpmath
+
+    from hilloc.geometry.polygon import _edge_length
+
+    for ex, ey in ((1e-160, 3e-161), (-2.5e-170, 1e-169), (0.0, -4e-200), (1.5e150, -7e149), (3e152, 3e152),
+                   (1e-300, 0.0), (1e149, 2e149)):  # fmt: skip
+        got = _edge_length(ex, ey)
+        assert bits([(got, 0.0)]) == bits([(k.edge_length(ex, ey), 0.0)])
+        with mpmath.workdps(60):
+            exact_length = mpmath.sqrt(mpmath.mpf(ex) ** 2 + mpmath.mpf(ey) ** 2)
+            assert abs(mpmath.mpf(got) - exact_length) <= 2 * mpmath.mpf(math.ulp(got))

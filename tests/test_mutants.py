@@ -453,3 +453,23 @@ def test_a_star_of_left_turns_is_not_taken_for_a_convex_polygon():
     assert _repair_cut(list(star), [3, 4]) is None
     status, repaired = _kernels._repair_cut(np.array(star), 5, 3, 4)
     assert status == 0 and repaired.shape[0] == 0
+
+
+def test_a_disk_a_rounding_too_wide_for_the_float_test_is_judged_outside():
+    """Kills ``contains_disk__mutmut_80`` (the exact fallback's r^2 |f|^2 turned into a
+    quotient): a disk one ulp wider than its distance to an edge of length 2, where the float
+    margin cannot decide, sticks out; and at exactly that distance it touches (inside)."""
+    square = ConvexPolygon([(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)])
+    assert not square.contains_disk((1.0, 0.5), math.nextafter(0.5, 1.0))
+    assert square.contains_disk((1.0, 0.5), 0.5)
+
+
+def test_vertices_are_a_read_only_array_of_the_points():
+    """Kills ``_wrap__mutmut_7`` (the cached array initialised to something else): a box made
+    by ``_wrap`` and a kernel result both give their points as a read-only (N, 2) copy."""
+    box = ConvexPolygon.box(0.0, 0.0, 1.0, 2.0)
+    cut = box & ConvexPolygon.disk((1.0, 1.0), 0.8, 12)
+    for poly in (box, cut):
+        v = poly.vertices
+        assert v.shape == (len(poly), 2) and not v.flags.writeable
+        assert [tuple(p) for p in v.tolist()] == list(poly.points)
