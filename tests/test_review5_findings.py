@@ -113,9 +113,10 @@ def test_the_qrelaxed_tests_sector_helper_marks_the_revolution_ends():
     without the truth from step 1 on, and its sector gate drops every later detection of the bar
     (5 folds in 40 revolutions, all without the truth). The sector-wise q-relaxed tests so run
     on a background the live loop never has."""
+    from test_qrelaxed_window import sectors
+
     from hilloc.simulation.fooled import fooled_lidar_scans
     from hilloc.simulation.scene import Scene
-    from test_qrelaxed_window import sectors
 
     scan, _ = next(fooled_lidar_scans(1, np.random.default_rng(0), Scene(), None))
     assert [part.ends_revolution for part in sectors(scan)] == [False] * 7 + [True]
