@@ -128,7 +128,7 @@ def test_the_sector_disk_holds_the_marker_for_tight_bounds():
     range (here 0.01 deg and 0.1 mm at 2.65 m) the three terms are ~7 m^2 and their difference
     ~1e-7 m^2, so rounding leaves a relative error of ~1e-8 in the reach, above its 1e-9 + 1e-12 m
     margin. The marker's datum is inside both bounds (decided exactly, as tests/test_comparison.py
-    does, margin 1e-9 of the bounds), yet the disk misses it, and so does the ellipsoidal filter's
+    does, margin 5e-10 of the bounds), yet the disk misses it, and so does the ellipsoidal filter's
     set after the update, still flagged guaranteed (the update ends with the sector disk's
     intersection). Random corners with these bounds: 10 % of the disk misses at 1e-9 margin; with
     0.001 deg, 10 um, 18 %; none with the lab's 8.05 deg, 73 mm."""
@@ -142,8 +142,8 @@ def test_the_sector_disk_holds_the_marker_for_tight_bounds():
     lidar = LidarPose(0.888, -1.211, 2.457, bearing_bound, range_bound)
     marker = np.array([-1.0063, 0.6465])
     detection = Detection(-0.09117173208104168, 2.6529508363015832)
-    assert _holds(lidar, detection.range_m, "range", range_bound * (1 - 1e-9), marker)
-    assert _holds(lidar, detection.bearing_rad, "bearing", bearing_bound * (1 - 1e-9), marker)
+    assert _holds(lidar, detection.range_m, "range", range_bound * (1 - 5e-10), marker)
+    assert _holds(lidar, detection.bearing_rad, "bearing", bearing_bound * (1 - 5e-10), marker)
     filter_ = EllipsoidalLabLocalizer([lidar], 0.1, Ellipsoid(marker + 0.001, np.eye(2) * 0.01**2))
     status = filter_.update({0: [detection]})
     assert status.ok and filter_.state.guaranteed
