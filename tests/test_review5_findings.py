@@ -149,3 +149,20 @@ def test_the_sector_disk_holds_the_marker_for_tight_bounds():
     assert status.ok and filter_.state.guaranteed
     assert sector_disk(lidar, detection).contains(marker)
     assert filter_.state.ellipsoid.contains(marker)
+
+
+# ----- the window's cost: C(k, q) subsets per fold, with no bound on k ------------------------------
+def test_a_window_the_loop_cannot_fold_in_time_is_refused():
+    """``qrelaxed_intersection`` enumerates every subset of k - q constraints: C(k, q) of them per fold.
+    The loader takes any k >= 2 and q < k, so ``window_updates = 24, outliers = 12`` loads, and
+    each fold of the live loop would intersect 2.7 million subsets (measured here: k = 14, q = 7
+    takes 0.26 s per fold, k = 16, q = 8 1.06 s, against the lab's 16 folds per second; k = 24 is
+    ~200 times that). The loop stalls: refuse such a window with a one-line error (or bound the
+    work per fold)."""
+    from test_qrelaxed_window import CALIBRATION_HEAD
+
+    from hilloc.config import ConfigError
+
+    text = CALIBRATION_HEAD + "[qrelaxed_update]\nwindow_updates = 24\noutliers = 12\n"
+    with pytest.raises(ConfigError, match="qrelaxed_update"):
+        load_calibration("c.toml", text=text)
