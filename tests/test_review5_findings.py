@@ -157,8 +157,8 @@ def test_a_window_the_loop_cannot_fold_in_time_is_refused():
     The loader takes any k >= 2 and q < k, so ``window_updates = 24, outliers = 12`` loads, and
     each fold of the live loop would intersect 2.7 million subsets (measured here: k = 14, q = 7
     takes 0.26 s per fold, k = 16, q = 8 1.06 s, against the lab's 16 folds per second; k = 24 has
-    210 times as many subsets as k = 16). The loop stalls: refuse such a window with a one-line error (or bound the
-    work per fold)."""
+    210 times as many subsets as k = 16). The loop stalls: refuse such a window with a one-line
+    error (or bound the work per fold)."""
     from test_qrelaxed_window import CALIBRATION_HEAD
 
     from hilloc.config import ConfigError
