@@ -340,6 +340,11 @@ def load_hardware(path: Path | str, text: str | None = None) -> Hardware:
     return hardware
 
 
+#: The q-relaxed update intersects C(k, k - q) subsets of its window per fold; past this many
+#: (~75 us each on the lab's sets: 7.5 ms per fold) the live loop could not keep up (review 5).
+MAX_QRELAXED_SUBSETS = 100
+
+
 def _qrelaxed_update(root: _Fields, lidars: int) -> QRelaxedUpdate | None:
     """The optional ``[qrelaxed_update]`` table: ``window`` = "last_updates" (default, with
     ``window_updates`` = k >= 2) or "each_lidar"; ``outliers`` = q, 1 <= q < the window's size."""
@@ -362,6 +367,11 @@ def _qrelaxed_update(root: _Fields, lidars: int) -> QRelaxedUpdate | None:
     outliers = f.get("outliers", expected=expected)
     if isinstance(outliers, bool) or not isinstance(outliers, int) or not 0 < outliers < size:
         raise f.fail("outliers", expected, outliers)
+    subsets = math.comb(size, size - outliers)
+    if subsets > MAX_QRELAXED_SUBSETS:
+        raise ConfigError(f"{f.source}: {f.prefix}outliers: a window of {size} with {outliers} outliers means "
+                          f"{subsets} subsets to intersect per fold, more than the loop can (at most "
+                          f"{MAX_QRELAXED_SUBSETS}); choose a smaller window or fewer outliers")  # fmt: skip
     f.finish()
     return QRelaxedUpdate(window, outliers)
 

@@ -39,7 +39,8 @@ def sectors(scan, count=8):
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         times = scan.sample_times_s[a:b]
         yield replace(scan, angles_rad=scan.angles_rad[a:b], ranges_m=scan.ranges_m[a:b], quality=scan.quality[a:b],
-                      sample_times_s=times, t_start_s=float(times[0]), t_end_s=float(times[-1]))  # fmt: skip
+                      sample_times_s=times, t_start_s=float(times[0]), t_end_s=float(times[-1]),
+                      ends_revolution=b == len(scan.angles_rad))  # fmt: skip
 
 
 def run(hardware, calibration, leg_offset, seed=0, revolutions=40, streamed=False):

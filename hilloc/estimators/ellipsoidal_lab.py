@@ -163,7 +163,7 @@ def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
     """A disk containing every position the detection allows (its annular sector).
 
     Centre m at the measured range along the measured bearing; over the sector
-    |p - m|^2 = rho^2 + r^2 - 2 rho r cos(dphi) is largest at rho = r +- e_r and |dphi| = e_a
+    |p - m|^2 = (rho - r)^2 + 4 rho r sin^2(dphi / 2) is largest at rho = r +- e_r and |dphi| = e_a
     (|dphi| <= pi). The lidar's pose uncertainty widens e_a by u_phi and the radius by sqrt(2) u_xy;
     a marker that may have moved by ``det.motion_slack_m`` since widens it by that. Angle-only
     detections are cut at 10 m.
@@ -173,10 +173,14 @@ def sector_disk(lidar: LidarPose, det: Detection) -> Ellipsoid:
     e_r = lidar.range_bound_m if det.range_m is not None else 5.0
     direction = lidar.heading_rad + det.bearing_rad
     centre = np.array([lidar.x_m + r * math.cos(direction), lidar.y_m + r * math.sin(direction)])
-    reach = max(
-        math.sqrt(max(rho * rho + r * r - 2 * rho * r * math.cos(e_a), 0.0)) for rho in (max(r - e_r, 0), r + e_r)
-    )
-    radius = (reach + math.sqrt(2.0) * lidar.position_uncertainty_m + det.motion_slack_m) * (1 + 1e-9) + 1e-12
+    # (rho - r)^2 + 4 rho r sin^2(e_a / 2): the same value without the cancellation of
+    # rho^2 + r^2 - 2 rho r cos(e_a), which lost ~5e-9 relative for bounds of 0.01 deg / 0.1 mm
+    # (review 5); every term is now a sum of positives, correct to a few ulps.
+    half_sine = math.sin(0.5 * e_a)
+    reach = max(math.sqrt((rho - r) ** 2 + 4.0 * rho * r * half_sine * half_sine) for rho in (max(r - e_r, 0), r + e_r))
+    # + the centre's rounding (a few ulps of the coordinates' magnitude)
+    rounding = 8 * 2.0**-52 * (abs(lidar.x_m) + abs(lidar.y_m) + r) + 1e-12
+    radius = (reach + math.sqrt(2.0) * lidar.position_uncertainty_m + det.motion_slack_m) * (1 + 1e-9) + rounding
     return Ellipsoid(centre, np.eye(2) * radius * radius)
 
 

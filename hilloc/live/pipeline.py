@@ -214,7 +214,13 @@ class LabPipeline:
             background.learn(self._corrected(scan))
             return None
         scan = self._corrected(scan)
-        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)), scan.time_bound_s)
+        detections = tuple(detect_bars(scan, background, self.detector))
+        if not detections and self.outlier_window is not None:
+            # A scan with no candidate is a right update that says nothing: it enters the window
+            # as the field, so that "the last k updates" are the last k scans (review 5).
+            self.outlier_window.add(self.lidar_index[scan.lidar_id],
+                                    WindowEntry(scan.t_end_s, scan.time_bound_s, self.field))  # fmt: skip
+        return self._fold(scan.lidar_id, detections, scan.time_bound_s)
 
     def stream(self, scan: LidarScan) -> StepResult | None:
         """Fold in the next samples of a lidar (a sector of a revolution, or a whole one),
@@ -366,11 +372,12 @@ class LabPipeline:
             self.time_s = t
         else:
             late_by = _elapsed_at_most(self.time_s, t)
+            # Too late for the plain fold, it still enters the window, grown by its age: the
+            # window must hold the last k updates for W(k, q) to say anything (review 5).
             if late_by > self.max_lag_s:
                 self.too_late += 1
-                return StepResult(self.steps, lidar_id, self.time_s, detections,
-                                  StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
-            self.late_updates += 1
+            else:
+                self.late_updates += 1
         ((index, dets),) = measurement.items()
         state, window = self.localizer.state, self.outlier_window
         constraint = sensor_constraint(state.sensors[index], self.sensor_models[index], dets)
