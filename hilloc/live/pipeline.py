@@ -217,7 +217,8 @@ class LabPipeline:
         detections = tuple(detect_bars(scan, background, self.detector))
         if not detections and self.outlier_window is not None:
             # A scan with no candidate is a right update that says nothing: it enters the window
-            # as the field, so that "the last k updates" are the last k scans (review 5).
+            # as the field, so that "the last k updates" are the last k scans (review 5). The
+            # field holds the marker at any time, so the entry's time (even past the sets') is moot.
             self.outlier_window.add(self.lidar_index[scan.lidar_id],
                                     WindowEntry(scan.t_end_s, scan.time_bound_s, self.field))  # fmt: skip
         return self._fold(scan.lidar_id, detections, scan.time_bound_s)
