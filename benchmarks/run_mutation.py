@@ -62,6 +62,8 @@ SLOW_TESTS = [
     "tests/test_soundness.py::test_a_thousand_steps_without_growth_stay_sound",
     "tests/test_localizer.py::test_vehicle_latent_correspondence_contains_truth",
     "tests/test_calibration.py::test_cli_writes_a_calibration_live_reads_and_replay_contains_the_truth",
+    # copies the geometry's sources into a fresh package: under mutmut those are its trampolines
+    "tests/test_review3_findings.py::test_cached_kernels_keep_stale_predicate_constants",
 ]
 STATUS = {1: "killed", 3: "killed", 0: "survived", 33: "no tests", 5: "no tests", 36: "timeout", -24: "timeout",
           24: "timeout", 152: "timeout", 255: "timeout", None: "not checked"}  # fmt: skip
