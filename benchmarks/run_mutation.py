@@ -64,6 +64,9 @@ SLOW_TESTS = [
     "tests/test_calibration.py::test_cli_writes_a_calibration_live_reads_and_replay_contains_the_truth",
     # copies the geometry's sources into a fresh package: under mutmut those are its trampolines
     "tests/test_review3_findings.py::test_cached_kernels_keep_stale_predicate_constants",
+    # read docs/, which the run does not copy
+    "tests/test_review3_findings.py::test_soundness_proofs_describe_the_code_the_localizer_runs",
+    "tests/test_review4_findings.py::test_soundness_rules_describe_the_kernels_and_the_walk_as_coded",
 ]
 STATUS = {1: "killed", 3: "killed", 0: "survived", 33: "no tests", 5: "no tests", 36: "timeout", -24: "timeout",
           24: "timeout", 152: "timeout", 255: "timeout", None: "not checked"}  # fmt: skip
