@@ -473,3 +473,14 @@ def test_vertices_are_a_read_only_array_of_the_points():
         v = poly.vertices
         assert v.shape == (len(poly), 2) and not v.flags.writeable
         assert [tuple(p) for p in v.tolist()] == list(poly.points)
+
+
+def test_an_underflowed_product_is_not_taken_for_a_collinear_turn():
+    """Kills ``predicates.x_orient__mutmut_41``: both float products are zero here only because one
+    underflowed (1e-200 x 2e-200), so the exact determinant (2e-400 > 0) decides, not the
+    exact-zero shortcut; the kernel's twin agrees."""
+    from hilloc.geometry import _kernels
+
+    args = (1e-200, 0.0, 1e-200, 1e-200, -1e-200, 0.0)
+    assert orient(*args) == 1
+    assert _kernels.orient(*args) in (1, _kernels._UNDECIDED)  # 1e-200 is outside the kernels' range
