@@ -484,3 +484,25 @@ def test_an_underflowed_product_is_not_taken_for_a_collinear_turn():
     args = (1e-200, 0.0, 1e-200, 1e-200, -1e-200, 0.0)
     assert orient(*args) == 1
     assert _kernels.orient(*args) in (1, _kernels._UNDECIDED)  # 1e-200 is outside the kernels' range
+
+
+def test_the_sector_gate_grows_the_sets_by_a_remote_clock_bound():
+    """Kills ``pipeline._may_be_marker__mutmut_21`` (the gate's growth without the sweep's clock
+    bound): with a remote node's clock off by up to 10 s, the marker may be v_max x 10 s = 1 m from
+    its set, so a detection 0.9 m beside the set (far outside the bearing bound) may be the bar
+    and must be kept; without the bound it is dropped."""
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    pipeline = LabPipeline(hardware, calibration)
+    centre = (0.0, -0.3)
+    pipeline.localizer.reinitialize([ConvexPolygon.box(centre[0] - 0.01, centre[1] - 0.01,
+                                                       centre[0] + 0.01, centre[1] + 0.01)])  # fmt: skip
+    pipeline.time_s = 10.0
+    c = calibration.lidar("lidar1")
+    beside = (centre[0] + 0.9 * math.cos(math.atan2(centre[1] - c.y_m, centre[0] - c.x_m) + math.pi / 2),
+              centre[1] + 0.9 * math.sin(math.atan2(centre[1] - c.y_m, centre[0] - c.x_m) + math.pi / 2))  # fmt: skip
+    bearing = math.remainder(math.atan2(beside[1] - c.y_m, beside[0] - c.x_m) - c.heading_rad, 2 * math.pi)
+    detection = BarDetection("lidar1", bearing, math.hypot(beside[0] - c.x_m, beside[1] - c.y_m), 10.0, 5)
+    assert not pipeline._may_be_marker("lidar1", detection)  # a local lidar: provably not the marker
+    pipeline._sweeps["lidar1"].time_bound_s = 10.0
+    assert pipeline._may_be_marker("lidar1", detection)
