@@ -193,3 +193,19 @@ def test_a_break_in_the_sweep_cuts_the_pass_and_nothing_of_it_is_folded(lab_file
         assert result.status.ok and contains(result.state.markers[0], scene.bar_centre(result.time_s))
         assert not any(d in cut_off for d in result.detections)  # the cut pass is never folded in
     assert cut_off and pipeline.sweep_breaks == 1 and folds > 80
+
+
+def test_a_streamed_fold_carries_the_sweeps_clock_bound_into_the_motion_slack(lab_files):
+    """Kills ``pipeline.stream__mutmut_46`` (the sector-wise fold without the sweep's clock bound):
+    sectors from a node whose clock is off by up to 0.5 s fold with every detection's motion slack
+    at least v_max x 0.5 s (docs/soundness.md, "Sensors on other hosts")."""
+    hardware, calibration = lab_files
+    scene = Scene()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    slacks = []
+    pipeline.fold_listeners.append(lambda index, t, dets: slacks.extend(d.motion_slack_m for d in dets))
+    bound = 0.5
+    for sector in interleaved(25, np.random.default_rng(3), scene):
+        pipeline.stream(replace(sector, time_bound_s=bound))
+    assert slacks and min(slacks) >= calibration.max_speed_mps * bound
