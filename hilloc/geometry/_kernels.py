@@ -222,35 +222,37 @@ def convex_hull(xy):
     if m <= 2:
         return DONE, pts[:m].copy()
     out = np.empty((2 * m, 2))  # the lower chain, then the upper: at most m points each
-    h = 0
-    for i in range(m):  # lower chain
-        while h >= 2:
-            o = orient(out[h - 2, 0], out[h - 2, 1], out[h - 1, 0], out[h - 1, 1], pts[i, 0], pts[i, 1])
-            if o == _UNDECIDED:
-                return GIVE_UP, pts[:0].copy()
-            if o > 0:
-                break
-            h -= 1
-        out[h, 0] = pts[i, 0]
-        out[h, 1] = pts[i, 1]
-        h += 1
-    lower = h
-    start = h  # the upper chain, built after the lower one
-    for i in range(m - 1, -1, -1):
-        while h - start >= 2:
-            o = orient(out[h - 2, 0], out[h - 2, 1], out[h - 1, 0], out[h - 1, 1], pts[i, 0], pts[i, 1])
-            if o == _UNDECIDED:
-                return GIVE_UP, pts[:0].copy()
-            if o > 0:
-                break
-            h -= 1
-        out[h, 0] = pts[i, 0]
-        out[h, 1] = pts[i, 1]
-        h += 1
+    lower = _hull_chain(pts, m, False, out, 0)
+    if lower < 0:
+        return GIVE_UP, pts[:0].copy()
+    start = lower  # the upper chain, built after the lower one
+    h = _hull_chain(pts, m, True, out, start)
+    if h < 0:
+        return GIVE_UP, pts[:0].copy()
     result = np.empty((lower - 1 + h - start - 1, 2))
     result[: lower - 1] = out[: lower - 1]
     result[lower - 1 :] = out[start : h - 1]
     return DONE, result
+
+
+@njit(cache=True)
+def _hull_chain(pts, m, backwards, out, start):
+    """The reference's ``chain`` over the first m sorted points (backwards: the upper chain),
+    written into ``out`` from row ``start``; the row after its end, or -1 when undecided."""
+    h = start
+    for s in range(m):
+        i = m - 1 - s if backwards else s
+        while h - start >= 2:
+            o = orient(out[h - 2, 0], out[h - 2, 1], out[h - 1, 0], out[h - 1, 1], pts[i, 0], pts[i, 1])
+            if o == _UNDECIDED:
+                return -1
+            if o > 0:
+                break
+            h -= 1
+        out[h, 0] = pts[i, 0]
+        out[h, 1] = pts[i, 1]
+        h += 1
+    return h
 
 
 @njit(cache=True)

@@ -111,20 +111,17 @@ class ConvexPolygon:
     @classmethod
     def _wrap(cls, pts: Sequence[Point]) -> ConvexPolygon:
         """Internal: vertices already strictly convex and CCW (the output of ``_convex_hull``)."""
-        out = cls.__new__(cls)
-        out._tuple = tuple(pts)
-        out._xy = None
-        out._area = None
-        out._array = None
-        out._bounds = None
-        out._edges = None
-        return out
+        return cls._made(tuple(pts), None)
 
     @classmethod
     def _wrap_xy(cls, xy: np.ndarray) -> ConvexPolygon:
         """Internal: a kernel's (N, 2) vertex array, strictly convex and CCW (never written)."""
+        return cls._made(None, xy)
+
+    @classmethod
+    def _made(cls, pts: tuple[Point, ...] | None, xy: np.ndarray | None) -> ConvexPolygon:
         out = cls.__new__(cls)
-        out._tuple = None
+        out._tuple = pts
         out._xy = xy
         out._area = None
         out._array = None

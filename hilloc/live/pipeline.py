@@ -334,20 +334,14 @@ class LabPipeline:
             listener(index, t, measurement[index])
         if self.outlier_window is not None:
             return self._fold_q_relaxed(lidar_id, detections, measurement, t, time_bound_s, newest)
-        late_by = 0.0
-        if self.time_s is None:
-            self.time_s = t
+        late_by = self._advance_to(t)
+        if late_by == 0.0:
             status = self.localizer.update(measurement)
-        elif t >= self.time_s:
-            self.localizer.predict(_elapsed_at_most(t, self.time_s))
-            self.time_s = t
-            status = self.localizer.update(measurement)
+        elif late_by > self.max_lag_s:
+            self.too_late += 1
+            return StepResult(self.steps, lidar_id, self.time_s, detections,
+                              StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
         else:
-            late_by = _elapsed_at_most(self.time_s, t)
-            if late_by > self.max_lag_s:
-                self.too_late += 1
-                return StepResult(self.steps, lidar_id, self.time_s, detections,
-                                  StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
             status = self._late_update(measurement, late_by)
         reinitialized = False
         if not status.ok:
@@ -365,20 +359,13 @@ class LabPipeline:
         lidar's latest), and the set keeps its points in all but q of the window's constraints, each
         grown by v_max times its age and clock bound. A late update needs no going back (the growth
         is symmetric in time)."""
-        late_by = 0.0
-        if self.time_s is None:
-            self.time_s = t
-        elif t >= self.time_s:
-            self.localizer.predict(_elapsed_at_most(t, self.time_s))
-            self.time_s = t
-        else:
-            late_by = _elapsed_at_most(self.time_s, t)
-            # Too late for the plain fold, it still enters the window, grown by its age: the
-            # window must hold the last k updates for W(k, q) to say anything (review 5).
-            if late_by > self.max_lag_s:
-                self.too_late += 1
-            else:
-                self.late_updates += 1
+        late_by = self._advance_to(t)
+        # Too late for the plain fold, it still enters the window, grown by its age: the window
+        # must hold the last k updates for W(k, q) to say anything (review 5).
+        if late_by > self.max_lag_s:
+            self.too_late += 1
+        elif late_by > 0.0:
+            self.late_updates += 1
         ((index, dets),) = measurement.items()
         state, window = self.localizer.state, self.outlier_window
         constraint = sensor_constraint(state.sensors[index], self.sensor_models[index], dets)
@@ -415,6 +402,18 @@ class LabPipeline:
             return self.field
         self.global_restarts += 1
         return found
+
+    def _advance_to(self, t: float) -> float:
+        """Predict the sets forward to ``t`` if it is not older than them (0.0); else leave them
+        and return how much older ``t`` is (bounded above, > 0)."""
+        if self.time_s is None:
+            self.time_s = t
+            return 0.0
+        if t >= self.time_s:
+            self.localizer.predict(_elapsed_at_most(t, self.time_s))
+            self.time_s = t
+            return 0.0
+        return _elapsed_at_most(self.time_s, t)
 
     def _late_update(self, measurement, late_by: float) -> StepStatus:
         """Fold in detections ``late_by`` seconds older than the sets (see the module doc)."""
