@@ -83,10 +83,12 @@ def test_the_killed_node_is_reported_gone_and_comes_back(zenoh_run):
     assert lidar2["resets"] >= 1, text  # the new process has a new clock: measured afresh
     for other in ("lidar1", "lidar3"):
         assert counters(text, keys.scan_key("sim", other))["disconnects"] == 0, text
-    steps = [m.payload for m in read_recording(out_dir / "zenoh.mcap") if m.topic == "/estimate/step"]
-    first, last = steps[0]["time_s"], steps[-1]["time_s"]
-    after = [s for s in steps if s["lidar_id"] == "lidar2" and s["time_s"] > first + KILL_AT_S + DOWN_FOR_S]
-    assert after and last - after[-1]["time_s"] < 2.0, "lidar2's restarted node did not feed the estimator"
+    # The scans the service took in (whether the bar is in lidar2's view or not: a step needs
+    # the bar seen, and the robot can stay out of one lidar's view for seconds).
+    scans = [m.payload for m in read_recording(out_dir / "zenoh.mcap") if m.topic.endswith("/scan")]
+    first, last = min(s.t_start_s for s in scans), max(s.t_end_s for s in scans)
+    after = [s.t_end_s for s in scans if s.lidar_id == "lidar2" and s.t_start_s > first + KILL_AT_S + DOWN_FOR_S]
+    assert after and last - max(after) < 1.0, "lidar2's restarted node did not feed the service to the end"
 
 
 def test_foreign_lab_ids_and_unknown_lidars_are_refused_and_counted(zenoh_run):
