@@ -108,14 +108,17 @@ def test_one_lidar_unplugged_for_3_s(tmp_path, capsys):
     assert "marker inside" in capsys.readouterr().out
     messages = list(read_recording(tmp_path / "fault.mcap"))
     t0 = messages[0].publish_time_s  # the config record: written as the service starts
-    by_lidar = {}
+    scans, steps = {}, {}  # scans taken in per lidar; steps need the bar in that lidar's view
     for m in messages:
-        if m.topic == "/estimate/step":
-            by_lidar.setdefault(m.payload["lidar_id"], []).append(m.payload["time_s"])
-    outage = [t - t0 for t in by_lidar["lidar2"] if 5.5 < t - t0 < 7.5]
-    others = [t - t0 for lid in ("lidar1", "lidar3") for t in by_lidar[lid] if 5.5 < t - t0 < 7.5]
-    assert not outage and others  # the others kept estimating while lidar2 was out
-    assert any(t - t0 > 9.0 for t in by_lidar["lidar2"])  # and lidar2 came back
+        if m.topic.endswith("/scan"):
+            scans.setdefault(m.payload.lidar_id, []).append(m.publish_time_s - t0)
+        elif m.topic == "/estimate/step":
+            steps.setdefault(m.payload["lidar_id"], []).append(m.publish_time_s - t0)
+    assert not [t for t in scans["lidar2"] + steps.get("lidar2", []) if 5.5 < t < 7.5]
+    for other in ("lidar1", "lidar3"):
+        assert [t for t in scans[other] if 5.5 < t < 7.5]  # the others kept reading while lidar2 was out
+    assert [t for lid in ("lidar1", "lidar3") for t in steps.get(lid, []) if 5.5 < t < 7.5]  # and estimating
+    assert max(scans["lidar2"]) > 13.0  # and lidar2 came back, to the end of the run
 
 
 def test_a_detection_only_log_replays(tmp_path):
