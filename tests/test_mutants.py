@@ -13,7 +13,14 @@ import mpmath
 import numpy as np
 import pytest
 
-from hilloc.calibration.fit import CalibrationError, TruthTrack, noise_bounds
+from hilloc.calibration.fit import (
+    CalibrationError,
+    Samples,
+    TruthTrack,
+    calibrate_lidar,
+    curvature_terms,
+    noise_bounds,
+)
 from hilloc.config import load_calibration, load_hardware
 from hilloc.estimators import (
     BicycleMotion,
@@ -370,6 +377,76 @@ def test_trimmed_bounds_cover_all_but_the_trimmed_largest_errors():
     bearing, range_ = noise_bounds(np.zeros(3), truth, angles + noise_b, ranges + noise_r, trimmed=1)
     assert bearing >= np.sort(np.abs(noise_b))[-2] and range_ >= np.sort(np.abs(noise_r))[-2]
 
+
+
+@pytest.mark.parametrize("nearest", [0.1, 0.3, 1.0, 3.0])
+@pytest.mark.parametrize("ratio", [0.01, 0.1, 0.3, 0.49])
+def test_the_curvature_terms_bound_the_second_order_change(nearest, ratio):
+    """Kills ``shift^2 * (2 (nearest - shift)^2)`` (and the like) in the curvature terms of
+    ``noise_bounds``: a lidar moved by ``shift`` (64 directions) sees a point ``nearest`` away
+    (16 bearings) at a bearing and range that differ from their affine change by at most the
+    terms (decided at 50 digits), and at ``shift`` = 1 % of the range the terms are within 1.5x
+    of the largest difference seen (not loose)."""
+    shift = ratio * nearest
+    term_b, term_r = curvature_terms(shift, nearest)
+    worst_b = worst_r = mpmath.mpf(0)
+    with mpmath.workdps(50):
+        for k in range(16):
+            px, py = nearest * mpmath.cos(2 * mpmath.pi * k / 16), nearest * mpmath.sin(2 * mpmath.pi * k / 16)
+            r = mpmath.hypot(px, py)
+            for j in range(64):
+                dx, dy = shift * mpmath.cos(2 * mpmath.pi * j / 64), shift * mpmath.sin(2 * mpmath.pi * j / 64)
+                qx, qy = px - dx, py - dy  # the point seen from the moved lidar
+                affine_b = mpmath.atan2(py, px) + (py * dx - px * dy) / r**2
+                affine_r = r - (px * dx + py * dy) / r
+                turn = mpmath.atan2(qy, qx) - affine_b
+                worst_b = max(worst_b, abs(turn - 2 * mpmath.pi * mpmath.nint(turn / (2 * mpmath.pi))))
+                worst_r = max(worst_r, abs(mpmath.hypot(qx, qy) - affine_r))
+        assert mpmath.mpf(term_b) >= worst_b and mpmath.mpf(term_r) >= worst_r
+        if ratio == 0.01:
+            assert mpmath.mpf(term_b) <= 1.5 * worst_b and mpmath.mpf(term_r) <= 1.5 * worst_r
+
+
+def test_the_range_bound_adds_the_reach_of_the_truth_the_residuals_were_taken_at():
+    """Kills ``truth.at(times + offset)`` for the reach mask in ``calibrate_lidar``: a lidar at
+    the origin, clock 0.08 s ahead, scans at 10 Hz with range noise within 15 mm, truth at 120 Hz
+    with one frame missing at 30.1 s (so the interpolated truth there may be v_max / 120 = 4.2 mm
+    off) and a 60 ms gap 0.16 s later (where the mutant looks). At 30.1 s the robot, within
+    v_max of both frames around it, was 4 mm nearer the lidar than interpolated, and that
+    sample's noise is 20 mm: its residual is 16 mm, and only the truth's reach makes the bound
+    cover the 20 mm drawn (decided at 40 digits)."""
+    v_max, offset, gap_frame = 0.5, 0.08, 30 * 120 + 12
+    frames = np.arange(0, 60 * 120 + 1) / 120
+
+    def path(t):
+        r, th = 1.6 + 0.5 * np.sin(0.1 * t), 0.6 * np.sin(0.13 * t)
+        return np.column_stack((r * np.cos(th), r * np.sin(th)))
+
+    keep = np.ones(len(frames), bool)
+    keep[gap_frame] = False
+    keep[(frames > frames[gap_frame] + 0.13) & (frames < frames[gap_frame] + 0.19)] = False
+    truth = TruthTrack(frames[keep], path(frames[keep]), max_speed_mps=v_max)
+    before, after = path(frames[[gap_frame - 1, gap_frame + 1]])
+    rng = np.random.default_rng(3)
+    scans, largest_noise = [], mpmath.mpf(0)
+    with mpmath.workdps(40):
+        for i in range(1, 600):
+            p, noise = path(np.array([i / 10]))[0], rng.uniform(-0.015, 0.015)
+            if i == 301:  # towards the lidar as far as v_max allows from both frames around it
+                towards, lo, hi = -p / np.hypot(*p), 0.0, v_max / 120
+                for _ in range(60):
+                    q = p + (lo + hi) / 2 * towards
+                    fits = max(np.hypot(*(q - before)), np.hypot(*(q - after))) <= v_max / 120 * (1 - 1e-9)
+                    lo, hi = ((lo + hi) / 2, hi) if fits else (lo, (lo + hi) / 2)
+                p, noise = p + lo * towards, 0.02
+            measured = float(np.hypot(*p)) + noise
+            true_range = mpmath.hypot(mpmath.mpf(p[0]), mpmath.mpf(p[1]))
+            largest_noise = max(largest_noise, abs(mpmath.mpf(measured) - true_range))
+            bearing = math.atan2(p[1], p[0]) + rng.uniform(-0.005, 0.005)
+            scans.append((i / 10 + offset, np.array([bearing]), np.array([measured])))
+        fit = calibrate_lidar(Samples("lidar1", scans), truth, (0.01, -0.01, 0.005))
+        assert fit.clock_offset_s == pytest.approx(offset) and largest_noise >= 0.02
+        assert mpmath.mpf(fit.range_bound_m) >= largest_noise and fit.range_bound_m < 0.03
 
 
 def test_a_pose_as_uncertain_as_the_nearest_range_is_refused():

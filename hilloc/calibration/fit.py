@@ -238,6 +238,14 @@ def pose_spread(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, range
     return spread
 
 
+def curvature_terms(shift: float, nearest: float) -> tuple[float, float]:
+    """How far the bearing and the range of a point at least ``nearest`` away can be from their
+    first-order (affine) change when the lidar moves by at most ``shift`` < ``nearest``: the
+    Hessians' norms are at most 1/(r-d)^2 and 1/(r-d) along the move, so d^2/(2(r-d)^2) and
+    d^2/(2(r-d))."""
+    return shift**2 / (2 * (nearest - shift) ** 2), shift**2 / (2 * (nearest - shift))
+
+
 def noise_bounds(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, ranges: np.ndarray,
                  trimmed: int = 0) -> tuple[float, float]:  # fmt: skip
     """(bearing, range) bounds on the noise of these associated samples (truth positions and
@@ -262,10 +270,7 @@ def noise_bounds(pose: np.ndarray, truth: np.ndarray, bearings: np.ndarray, rang
     shift, nearest = math.hypot(spread[0], spread[1]), float(r_pred.min())
     if shift >= nearest / 2:
         raise CalibrationError(f"the pose is uncertain by {shift:.3f} m, the bar seen at {nearest:.3f} m")
-    # Second-order terms of the bearing and range over a position shift d at range >= r - d:
-    # |Hessian| <= 1/(r-d)^2 and 1/(r-d), so each is within d^2/(2(r-d)^2) and d^2/(2(r-d)) of affine.
-    curvature_b = shift**2 / (2 * (nearest - shift) ** 2)
-    curvature_r = shift**2 / (2 * (nearest - shift))
+    curvature_b, curvature_r = curvature_terms(shift, nearest)
     gap_b = support_bound(eb, trimmed) - float(np.sort(eb)[-trimmed - 1])
     gap_r = support_bound(er, trimmed) - float(np.sort(er)[-trimmed - 1])
     return worst_b + 2 * curvature_b + gap_b, worst_r + 2 * curvature_r + gap_r
