@@ -1,0 +1,155 @@
+"""Review 7 (the cross-host clock bound and the several-robot tracker): each finding as a test.
+
+Containment is decided exactly (``exact_oracle``: rationals on the float vertices)."""
+
+import math
+import time
+from fractions import Fraction as F
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hilloc.config import TransportConfig, load_calibration, load_hardware
+from hilloc.frames import LidarScan
+from hilloc.live.pipeline import LabPipeline
+from hilloc.live.recording import encode_message, scan_message
+from hilloc.perception.bar_detector import BarDetection
+from hilloc.transport import keys
+from hilloc.transport.readers import RemoteReader
+
+from exact_oracle import contains
+
+ROOT = Path(__file__).resolve().parents[1]
+HARDWARE = ROOT / "hardware" / "lab.toml"
+CALIBRATION = ROOT / "calibration" / "lab.toml"
+
+
+def fast_calibration(tmp_path, hardware, v_max: float):
+    path = tmp_path / "calibration.toml"
+    path.write_text(CALIBRATION.read_text().replace("max_speed_mps = 0.10", f"max_speed_mps = {v_max}"))
+    return load_calibration(path, hardware)
+
+
+@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
+def test_the_restart_after_an_empty_set_allows_for_the_clock_bound(tmp_path):
+    """Input: v_max 5 m/s; all three lidars see the marker at m0 = (0.15, -0.76) without noise,
+    stamped t0 = 10 s with clock bound b = 0.2 s (seen at t0 - b: within the bound); the marker
+    then moves at v_max along -x; at t1 = 10.01 s lidar1 reports a detection no set allows (5 m
+    away: that one scan breaks its assumptions), the set empties and restarts from what all
+    lidars' last scans but one allow. Expected: the restart set holds the marker at t1 (lidars 2
+    and 3 are honest, their age t1 - t0 plus the clock bound b). Seen: the restart grew each scan
+    by v_max (t1 - t0) only, the clock bound left out: the marker, 1.05 m from m0, was outside
+    (restart set x >= -0.074 m, marker at x = -0.9 m)."""
+    hardware = load_hardware(HARDWARE)
+    calibration = fast_calibration(tmp_path, hardware, 5.0)
+    pipeline = LabPipeline(hardware, calibration)
+    m0, t0, t1, bound = (0.15, -0.76), 10.0, 10.01, 0.2
+    for h in hardware.lidars:
+        c = calibration.lidar(h.lidar_id)
+        dx, dy = m0[0] - c.x_m, m0[1] - c.y_m
+        seen = BarDetection(h.lidar_id, math.atan2(dy, dx) - c.heading_rad, math.hypot(dx, dy), t0, 4,
+                            time_bound_s=bound)  # fmt: skip
+        assert pipeline.fold(h.lidar_id, [seen]).status.ok
+    result = pipeline.fold("lidar1", [BarDetection("lidar1", 0.0, 5.0, t1, 4)])
+    assert not result.status.ok and result.reinitialized and pipeline.global_restarts == 1
+    moved = 5 * (F(t1) - F(t0) + F(bound))  # v_max times the true time since the honest scans
+    assert contains(pipeline.localizer.state.markers[0], (F(m0[0]) - moved, F(m0[1])))
+
+
+class FakeSample:
+    def __init__(self, payload: bytes, attachment: bytes | None) -> None:
+        self.payload = FakeBytes(payload)
+        self.attachment = None if attachment is None else FakeBytes(attachment)
+
+
+class FakeBytes:
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def to_bytes(self) -> bytes:
+        return self.data
+
+
+class SilentSession:
+    """A Zenoh session where no node answers clock queries; samples are pushed by the test."""
+
+    def __init__(self) -> None:
+        self.subscribers = {}
+
+    def declare_subscriber(self, key, callback):
+        self.subscribers[key] = callback
+        return self
+
+    def undeclare(self) -> None:
+        pass
+
+    def get(self, key, **_):
+        return []
+
+
+@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
+def test_a_sample_without_a_clock_id_before_any_exchange_is_refused_not_a_reader_error():
+    """Input: a remote lidar reader whose node never answered a clock query gets a scan sample
+    without an attachment (no clock id: an old node, a bridge, another participant). Expected: it
+    is refused and counted ``unsynchronized`` (no clock measured it). Seen: ``None == None`` let it
+    through to ``ClockOffset.to_local``, which raised "no clock exchange yet"; the reader thread
+    recorded a ValueError as its device error and reconnected."""
+    session = SilentSession()
+    transport = TransportConfig("lab", (), ())
+    reader = RemoteReader(session, transport, "lidar", "lidar1").start()
+    try:
+        deadline = time.monotonic() + 5
+        while keys.scan_key("lab", "lidar1") not in session.subscribers and time.monotonic() < deadline:
+            time.sleep(0.01)
+        n = 5
+        scan = LidarScan("lidar1", "AB" * 16, 1.0, 1.1, 1e9, np.linspace(-1, 1, n), np.full(n, 2.0),
+                         np.full(n, 40, dtype=np.uint8), np.linspace(1.0, 1.1, n))  # fmt: skip
+        session.subscribers[keys.scan_key("lab", "lidar1")](FakeSample(encode_message(scan_message(scan)), None))
+        while reader.health().unsynchronized == 0 and reader.health().last_error is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        health = reader.health()
+        assert health.unsynchronized == 1 and health.frames == 0, health
+        assert health.last_error is None or "ValueError" not in health.last_error, health.last_error
+    finally:
+        reader.stop()
+
+
+@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
+def test_two_nodes_answering_one_clock_key_are_refused():
+    """Input: two processes answer the clock queries of lidar1 (two nodes started for one lidar,
+    e.g. a second host given the wrong ``--id``), each with its own clock id, over real Zenoh on
+    loopback. Expected (readers.py: "N nodes answer; expected one"): no exchange is taken, so the
+    samples of neither are put on the service's clock. Seen: Zenoh's default consolidation keeps
+    one reply per key expression, so the reader saw one answer, measured that node and took its
+    samples: the check could never fire."""
+    zenoh = pytest.importorskip("zenoh")
+    from hilloc.transport.node import NodeClock
+    from hilloc.transport.zenoh_bus import free_loopback_endpoint, zenoh_config
+
+    endpoint = free_loopback_endpoint()
+    service = zenoh.open(zenoh_config((endpoint,), ()))
+    nodes = [zenoh.open(zenoh_config((), (endpoint,))) for _ in range(2)]
+    clock_key = keys.clock_key("lab", "lidar/lidar1")
+    queryables = [s.declare_queryable(clock_key, NodeClock().answer) for s in nodes]
+    reader = None
+    try:
+        deadline = time.monotonic() + 10
+        while len([r for r in service.get(clock_key, timeout=0.5, consolidation=zenoh.ConsolidationMode.NONE)
+                   if r.ok is not None]) < 2:  # fmt: skip
+            assert time.monotonic() < deadline, "the two queryables never answered together"
+        reader = RemoteReader(service, TransportConfig("lab", (), (), clock_sync_interval_s=0.1), "lidar",
+                              "lidar1").start()  # fmt: skip
+        time.sleep(1.0)
+        health = reader.health()
+        assert health.clock_exchanges == 0 and health.clock_id is None, health
+        assert "2 nodes answer" in (health.last_error or ""), health.last_error
+    finally:
+        if reader is not None:
+            reader.stop()
+        for q in queryables:
+            q.undeclare()
+        for s in [*nodes, service]:
+            s.close()
+
