@@ -31,7 +31,6 @@ def fast_calibration(tmp_path, hardware, v_max: float):
     return load_calibration(path, hardware)
 
 
-@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
 def test_the_restart_after_an_empty_set_allows_for_the_clock_bound(tmp_path):
     """Input: v_max 5 m/s; all three lidars see the marker at m0 = (0.15, -0.76) without noise,
     stamped t0 = 10 s with clock bound b = 0.2 s (seen at t0 - b: within the bound); the marker
@@ -88,7 +87,6 @@ class SilentSession:
         return []
 
 
-@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
 def test_a_sample_without_a_clock_id_before_any_exchange_is_refused_not_a_reader_error():
     """Input: a remote lidar reader whose node never answered a clock query gets a scan sample
     without an attachment (no clock id: an old node, a bridge, another participant). Expected: it
@@ -116,7 +114,6 @@ def test_a_sample_without_a_clock_id_before_any_exchange_is_refused_not_a_reader
         reader.stop()
 
 
-@pytest.mark.xfail(strict=True, reason='review 7 finding, fixed next')
 def test_two_nodes_answering_one_clock_key_are_refused():
     """Input: two processes answer the clock queries of lidar1 (two nodes started for one lidar,
     e.g. a second host given the wrong ``--id``), each with its own clock id, over real Zenoh on

@@ -188,7 +188,8 @@ class LabPipeline:
         relaxed = calibration.qrelaxed_update
         self.outlier_window = None if relaxed is None else ConstraintWindow(relaxed.outliers, relaxed.window_updates)
         self.sensor_models = tuple(models)
-        # The last scan's detections of each lidar, with the oldest detection's time.
+        # The last scan's detections of each lidar, with the oldest detection's time less the
+        # scan's clock bound (rounded down): a restart grows them by v_max times the time since.
         self.last_scans: dict[int, tuple[float, list[Detection]]] = {}
         self.time_s: float | None = None
         self.steps = 0
@@ -329,7 +330,9 @@ class LabPipeline:
                     motion_slack_m=_moved_at_most(v_max, _plus(_elapsed_at_most(t, d.time_s), time_bound_s)))
             for d in detections
         ]}  # fmt: skip
-        self.last_scans[index] = (min(d.time_s for d in detections), [d.as_detection() for d in detections])
+        oldest = min(d.time_s for d in detections)
+        oldest = math.nextafter(oldest - time_bound_s, -math.inf) if time_bound_s > 0 else oldest
+        self.last_scans[index] = (oldest, [d.as_detection() for d in detections])
         for listener in self.fold_listeners:
             listener(index, t, measurement[index])
         if self.outlier_window is not None:

@@ -26,6 +26,8 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field, replace
 
+import zenoh
+
 from hilloc.config import Hardware, TransportConfig
 from hilloc.devices.threaded import DeviceReader
 from hilloc.frames import LidarScan, MocapFrame
@@ -129,10 +131,10 @@ class RemoteReader(DeviceReader):
             if not connected:
                 connected = True
                 self._count(connected=True, connects=1)
-            if clock_id != self._clock_id:
+            if clock_id is None or clock_id != self._clock_id:
                 self._synchronize()
                 last_sync = self.clock()
-                if clock_id != self._clock_id:
+                if clock_id is None or clock_id != self._clock_id:
                     self._count(unsynchronized=1)
                     continue
             frame = self._decode_detections(payload) if detections else self._decode(payload)
@@ -143,15 +145,22 @@ class RemoteReader(DeviceReader):
         """One clock exchange with the node (a query to its clock key)."""
         sent = self.clock()
         try:
-            replies = list(self.session.get(self.clock_key, timeout=0.5))
+            # Every queryable asked, every reply kept: Zenoh's default consolidation keeps one
+            # reply per key expression, which would hide a second node answering for this one.
+            replies = list(self.session.get(self.clock_key, timeout=0.5, target=zenoh.QueryTarget.ALL,
+                                            consolidation=zenoh.ConsolidationMode.NONE))  # fmt: skip
         except Exception as e:  # noqa: BLE001 - a failed query is one missed exchange
             self._count(last_error=f"{self.clock_key}: query failed: {e}")
             return
         received = self.clock()
-        answers = [r.ok for r in replies if r.ok is not None]
+        answers = [r.ok for r in replies if r.ok is not None and str(r.ok.key_expr) == self.clock_key]
         if len(answers) != 1:
             if len(answers) > 1:
-                self._count(last_error=f"{self.clock_key}: {len(answers)} nodes answer; expected one")
+                # Whose samples are whose cannot be told: none is put on the local clock until one
+                # node answers alone.
+                self._clock_id, self.offset = None, ClockOffset(self.transport.clock_drift_ppm)
+                self._count(clock_id=None, clock_offset_s=None, clock_bound_s=None,
+                            last_error=f"{self.clock_key}: {len(answers)} nodes answer; expected one")  # fmt: skip
             return
         try:
             reading = json.loads(answers[0].payload.to_bytes())
