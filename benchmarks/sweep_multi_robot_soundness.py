@@ -96,7 +96,7 @@ def run(seed: int, seconds: float) -> tuple[int, int, list[str]]:
                 na = rng.choice((-1, 1)) * e_a if rng.random() < 0.3 else rng.uniform(-e_a, e_a)
                 nr = rng.choice((-1, 1)) * e_r if rng.random() < 0.3 else rng.uniform(-e_r, e_r)
                 bearing = math.atan2(y - ly, x - lx) - heading + na
-                found.append(BarDetection(lidar_id, bearing, math.hypot(x - lx, y - ly) + nr, stamp, 4,
+                found.append(BarDetection(lidar_id, bearing, max(0.0, math.hypot(x - lx, y - ly) + nr), stamp, 4,
                                           time_bound_s=b))  # fmt: skip
             for _ in range(rng.choice((0, 0, 1, 2))):
                 x, y = (float(c) for c in rng.choice(paths).at(t))

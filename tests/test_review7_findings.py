@@ -2,6 +2,7 @@
 
 Containment is decided exactly (``exact_oracle``: rationals on the float vertices)."""
 
+import json
 import math
 import time
 from fractions import Fraction as F
@@ -150,3 +151,53 @@ def test_two_nodes_answering_one_clock_key_are_refused():
         for s in [*nodes, service]:
             s.close()
 
+
+class NodeSession(SilentSession):
+    """A Zenoh session with one node answering clock queries from ``node_clock`` (its id ``id``)."""
+
+    def __init__(self, node_clock, clock_id: str) -> None:
+        super().__init__()
+        self.node_clock, self.clock_id = node_clock, clock_id
+
+    def get(self, key, **_):
+        class Reply:
+            pass
+
+        reply = Reply()
+        reply.ok = Reply()
+        reply.ok.key_expr = key
+        reply.ok.payload = FakeBytes(json.dumps({"clock_s": self.node_clock(), "clock_id": self.clock_id}).encode())
+        return [reply]
+
+
+@pytest.mark.xfail(strict=True, reason="review 7 finding, fixed next")
+def test_every_sample_of_a_scan_is_within_its_bound_not_only_the_ends():
+    """Input: the service's clock stands at 1000 s during an exchange; the node's clock reads
+    R(L) = 5000 + (1 + 99e-6) (L - 1000) (drift inside the 100 ppm bound), so the exchange pins the
+    offset to 4000 s; then a scan arrives with t_start = t_end = 5000.001 s and a sample stamped
+    5002 s (a sample time outside [t_start, t_end]: nothing in the message forbids it). Expected
+    (docs/soundness.md: "b is taken at the later of its first and last sample ... the ends bound
+    every sample in between"): every sample's true service time within ``time_bound_s`` of its
+    stamp on the service's clock. Seen: the bound was taken at t_start and t_end only (about
+    1e-7 s), and the stray sample, 2 s from the exchange, was 1.98e-4 s off."""
+    rate = F(99, 10**6)
+
+    def true_local(remote: float) -> F:
+        return 1000 + (F(remote) - 5000) / (1 + rate)
+
+    session = NodeSession(lambda: 5000.0, "node-a")
+    reader = RemoteReader(session, TransportConfig("lab", (), ()), "lidar", "lidar1", clock=lambda: 1000.0).start()
+    try:
+        deadline = time.monotonic() + 5
+        while keys.scan_key("lab", "lidar1") not in session.subscribers or reader.health().clock_exchanges == 0:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        stamps = np.array([5000.001, 5000.001, 5002.0])
+        scan = LidarScan("lidar1", "AB" * 16, 5000.001, 5000.001, 1e9, np.zeros(3), np.full(3, 2.0),
+                         np.full(3, 40, dtype=np.uint8), stamps)  # fmt: skip
+        session.subscribers[keys.scan_key("lab", "lidar1")](FakeSample(encode_message(scan_message(scan)), b"node-a"))
+        frame = reader.frames.get(timeout=5)
+        for stamp, local in zip(stamps, frame.sample_times_s, strict=True):
+            assert abs(F(local) - true_local(stamp)) <= F(frame.time_bound_s), (stamp, local, frame.time_bound_s)
+    finally:
+        reader.stop()
