@@ -170,7 +170,6 @@ class NodeSession(SilentSession):
         return [reply]
 
 
-@pytest.mark.xfail(strict=True, reason="review 7 finding, fixed next")
 def test_every_sample_of_a_scan_is_within_its_bound_not_only_the_ends():
     """Input: the service's clock stands at 1000 s during an exchange; the node's clock reads
     R(L) = 5000 + (1 + 99e-6) (L - 1000) (drift inside the 100 ppm bound), so the exchange pins the

@@ -215,7 +215,11 @@ class RemoteReader(DeviceReader):
                 return None
             end = self.offset.to_local(frame.t_end_s)
             start = self.offset.to_local(frame.t_start_s)
-            bound = max(end.bound_s, start.bound_s)
+            # The bound grows with the distance to the anchor: taken at the earliest and latest
+            # of the stamps (a sample's may lie outside [t_start, t_end]), it holds for every one.
+            stamps = frame.sample_times_s
+            extremes = (float(stamps.min()), float(stamps.max())) if len(stamps) else ()
+            bound = max(end.bound_s, start.bound_s, *(self.offset.to_local(t).bound_s for t in extremes))
             if bound > self.transport.max_clock_bound_s:
                 self._count(unsynchronized=1)
                 return None
