@@ -10,7 +10,7 @@ their calibrated uncertainty. A step that reports an empty set, or a set reporte
 misses its robot's truth (``exact_oracle.contains``: rationals on the float vertices), is a
 failure::
 
-    PYTHONPATH=. python benchmarks/sweep_multi_robot_soundness.py --runs 40 --seconds 20
+    PYTHONPATH=. python benchmarks/sweep_multi_robot_soundness.py --runs 30 --seconds 20 [--start-boxes]
 """
 
 from __future__ import annotations
@@ -61,21 +61,22 @@ class Path2D:
         return (p[0] + v[0] * (t - t0), p[1] + v[1] * (t - t0))
 
 
-def run(seed: int, seconds: float) -> tuple[int, int, list[str]]:
+def run(seed: int, seconds: float, start_boxes: bool) -> tuple[int, int, list[float], list[str]]:
+    """``start_boxes``: each robot starts from a 0.2 m box around its start (else the field)."""
     rng = random.Random(seed)
     base = load_hardware(ROOT / "hardware" / "lab.toml")
     text = (ROOT / "hardware" / "lab.toml").read_text()
-    for k, speed in enumerate(SPEEDS):
+    centre = (rng.uniform(-0.8, 0.8), rng.uniform(-1.6, 0.0))
+    box = (centre[0] - 0.6, centre[1] - 0.6, centre[0] + 0.6, centre[1] + 0.6)
+    starts = [(centre[0] + rng.uniform(-0.25, 0.25), centre[1] + rng.uniform(-0.25, 0.25)) for _ in SPEEDS]
+    for k, (speed, (x, y)) in enumerate(zip(SPEEDS, starts, strict=True)):
         text += f'\n[[robots]]\nname = "r{k}"\nradius_m = 0.12\nmax_speed_mps = {speed}\n'
+        text += f"start = [{x - 0.1!r}, {y - 0.1!r}, {x + 0.1!r}, {y + 0.1!r}]\n" if start_boxes else ""
     hardware = load_hardware(base.path, text)
     calibration = load_calibration(ROOT / "calibration" / "lab.toml", hardware)
     pipeline = MultiRobotPipeline(hardware, calibration, max_lag_s=1.0)
-    centre = (rng.uniform(-0.8, 0.8), rng.uniform(-1.6, 0.0))
-    box = (centre[0] - 0.6, centre[1] - 0.6, centre[0] + 0.6, centre[1] + 0.6)
-    paths = []
-    for speed in SPEEDS:
-        start = (centre[0] + rng.uniform(-0.25, 0.25), centre[1] + rng.uniform(-0.25, 0.25))
-        paths.append(Path2D(rng, start, speed, rng.choice((0.3, 1.0, 3.0)), seconds, box))
+    paths = [Path2D(rng, start, speed, rng.choice((0.3, 1.0, 3.0)), seconds, box)
+             for speed, start in zip(SPEEDS, starts, strict=True)]  # fmt: skip
     poses = []
     for h in hardware.lidars:
         c = calibration.lidar(h.lidar_id)
@@ -107,7 +108,7 @@ def run(seed: int, seconds: float) -> tuple[int, int, list[str]]:
             batches.append((t + rng.uniform(0, 0.3), lidar_id, found))
             t += period
     batches.sort(key=lambda item: item[0])
-    checks, failures = 0, []
+    checks, areas, failures = 0, [], []
     for _, lidar_id, found in batches:
         result = pipeline.fold(lidar_id, found)
         if result is None:
@@ -117,9 +118,10 @@ def run(seed: int, seconds: float) -> tuple[int, int, list[str]]:
             continue
         for r, path in enumerate(paths):
             checks += 1
+            areas.append(result.state.markers[r].area)
             if not contains(result.state.markers[r], path.at(result.time_s)):
                 failures.append(f"seed {seed} step {result.step}: robot r{r} outside its set at {result.time_s}")
-    return checks, pipeline.late_updates, failures
+    return checks, pipeline.late_updates, areas, failures
 
 
 def main() -> int:
@@ -127,14 +129,19 @@ def main() -> int:
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--start-boxes", action="store_true", help="robots start from boxes around them")
     args = parser.parse_args()
-    total, late, failed = 0, 0, []
+    total, late, all_areas, failed = 0, 0, [], []
     for k in range(args.runs):
-        checks, late_updates, failures = run(args.seed + k, args.seconds)
+        checks, late_updates, areas, failures = run(args.seed + k, args.seconds, args.start_boxes)
         total, late = total + checks, late + late_updates
+        all_areas += areas
         failed += failures
+    all_areas.sort()
+    median = all_areas[len(all_areas) // 2] if all_areas else math.nan
+    p90 = all_areas[int(0.9 * len(all_areas))] if all_areas else math.nan
     print(f"{args.runs} runs of {args.seconds} s: {total} robot-steps checked exactly, {late} late fold-ins, "
-          f"{len(failed)} failures")  # fmt: skip
+          f"set area median {median:.4f} m2, p90 {p90:.4f} m2; {len(failed)} failures")  # fmt: skip
     for line in failed[:20]:
         print(line)
     return 1 if failed else 0
