@@ -200,3 +200,16 @@ def test_every_sample_of_a_scan_is_within_its_bound_not_only_the_ends():
             assert abs(F(local) - true_local(stamp)) <= F(frame.time_bound_s), (stamp, local, frame.time_bound_s)
     finally:
         reader.stop()
+
+
+@pytest.mark.xfail(strict=True, reason="review 7 finding, fixed next")
+@pytest.mark.parametrize("ppm", [100.0, 50.0, 30.0, 0.1])
+def test_the_drift_used_is_at_least_the_drift_bound(ppm):
+    """Input: ``clock_drift_ppm`` = 100 (the default), 50, 30, 0.1. Expected: every rounding of
+    the clock bound outward (docs/soundness.md), the rate used first of all: at least ppm / 1e6.
+    Seen: ``ppm * 1e-6`` rounds twice to nearest, 100 ppm to 9.999999999999999e-05, 8.8e-21 below
+    1e-4 (the bound's one-ulp pads happened to cover it: the sweep of benchmarks/sweep_clock_bound.py
+    at exactly 100 ppm came within 5.6e-12 of the bound)."""
+    from hilloc.transport.clock import ClockOffset
+
+    assert F(ClockOffset(ppm).drift) >= F(ppm) / 10**6
