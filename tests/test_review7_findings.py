@@ -202,7 +202,6 @@ def test_every_sample_of_a_scan_is_within_its_bound_not_only_the_ends():
         reader.stop()
 
 
-@pytest.mark.xfail(strict=True, reason="review 7 finding, fixed next")
 @pytest.mark.parametrize("ppm", [100.0, 50.0, 30.0, 0.1])
 def test_the_drift_used_is_at_least_the_drift_bound(ppm):
     """Input: ``clock_drift_ppm`` = 100 (the default), 50, 30, 0.1. Expected: every rounding of

@@ -55,7 +55,8 @@ class ClockOffset:
     def __init__(self, drift_ppm: float = 100.0) -> None:
         if not (math.isfinite(drift_ppm) and drift_ppm >= 0):
             raise ValueError(f"drift_ppm: expected a finite rate >= 0, got {drift_ppm}")
-        self.drift = drift_ppm * 1e-6
+        rate = drift_ppm / 1e6  # one rounding, then up: at least the bound (0 stays 0)
+        self.drift = _up(rate) if rate else 0.0
         self.low_s: float | None = None
         self.high_s: float | None = None
         self.anchor_s: float | None = None
