@@ -11,10 +11,12 @@ feasible matching, with the hull of its sets over the detections that may be its
 (eq. 21). No matching is enumerated.
 
 Assumptions (each sensor's ``SensorModel``): a detection is of at most one bar and a bar
-gives at most one detection per scan (bars closer than the detector separates would break
-it: keep robots apart by more than their radii); with ``all_markers_detected`` every
-robot's bar is among a scan's detections (another robot hiding a bar breaks it: the step
-then reports an empty set or no feasible matching, and leaves the sets as they were).
+gives at most one detection per scan (bars closer than the detector separates break it: that
+is 2 R + 2 e_r + D (2 e_a + 1.5 deg) at range D, ``bar_detector``'s resolution, about 0.5 m
+at 1 m with the lab's bounds, far more than the robots' radii); with ``all_markers_detected``
+every robot's bar is among a scan's detections (another robot hiding a bar breaks it: the
+step reports no feasible matching when nothing takes the hidden bar's place, and leaves the
+sets as they were; a clutter detection can take its place unnoticed).
 Under them the true matching is feasible, so (as in ``correspondence``'s proof) every true
 pair survives, and each robot's set stays outer. The sensors' sets are held fixed here (the
 single-robot localizer refines them; with several bodies that is left out).
