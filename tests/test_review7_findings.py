@@ -139,7 +139,7 @@ def test_two_nodes_answering_one_clock_key_are_refused():
             assert time.monotonic() < deadline, "the two queryables never answered together"
         reader = RemoteReader(service, TransportConfig("lab", (), (), clock_sync_interval_s=0.1), "lidar",
                               "lidar1").start()  # fmt: skip
-        time.sleep(1.0)
+        time.sleep(0.6)
         health = reader.health()
         assert health.clock_exchanges == 0 and health.clock_id is None, health
         assert "2 nodes answer" in (health.last_error or ""), health.last_error
