@@ -67,7 +67,6 @@ def _leg_behind_the_bar():
     return (pose.x + 1.4 * math.cos(bearing), pose.y + 1.4 * math.sin(bearing))
 
 
-@pytest.mark.xfail(strict=True, reason="review 6 finding, fixed in the next commit")
 def test_angle_jitter_inside_the_noise_bound_does_not_count_as_sweep(lab_files):
     """Input: the three lab lidars' simulated revolutions (``simulate_scan``, bearing noise
     uniform in +-1 deg per sample, ~1 deg apart, seed 0), streamed in sectors of 10 samples; the

@@ -279,19 +279,24 @@ class LabPipeline:
         if not sweep.pending:
             return False
         detector = sweep.detector
+        # The net turn of the sample angles since the last fold; the head's true angle at the
+        # window's first and newest samples is within the per-sample noise of theirs, so the
+        # sector is widened by twice that noise and a whole turn needs twice that noise more.
         swept = detector.swept_rad - sweep.window_start_rad
+        jitter = 2 * detector.config.bearing_noise_rad
         k = self.lidar_index[lidar_id]
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
         grown = self._grown_markers(detector.time_s, sweep.time_bound_s)
         world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
         heading = sensor.heading
-        sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD)
+        sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD + jitter)
         if any(a in sector for a in detector.open_angles):
             return False
-        if sector.width >= math.pi or swept >= 2 * math.pi:
+        whole_turn = swept >= 2 * math.pi + jitter
+        if sector.width >= math.pi or whole_turn:
             # A whole revolution since the last fold passed the sector, wherever it is (whole
             # revolutions, as a remote node sends them, end at the same angle every time).
-            return swept >= 2 * math.pi
+            return whole_turn
         if detector.direction == 0:
             return False
         exit_rad = sector.lo if detector.direction < 0 else sector.hi

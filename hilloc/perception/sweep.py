@@ -17,7 +17,11 @@ A closed cluster goes through the same size gate and split as a scan's (``_bar_p
 and each part becomes a ``BarDetection`` with the mean time of its own samples and its
 newest sample's time. The output depends only on the order of the samples, never on how
 they were chunked. The sweep's direction (an A1 turns clockwise) is learned from the
-samples: the sign of their accumulated angle change.
+samples: the sign of their accumulated angle change. How far the sweep has turned
+(``swept_rad``) is that accumulated change, net: the sample angles jitter back and forth
+within the bearing noise, and summing only the forward steps would count that jitter as
+sweep (review 6: ~6 % more than the head turned, at +-1 deg noise on samples 1 deg apart).
+The net turn is the head's within twice the noise (its first and newest sample's).
 
 A break in the sweep (no valid sample for ``MAX_GAP_S``) restarts it: the open cluster and
 the candidates closed in the same call before the break are dropped (never folded in), and
@@ -64,7 +68,7 @@ class SweepDetector:
         self.config = config
         self.angle_rad: float | None = None  # the newest sample's (lidar frame)
         self.time_s: float | None = None  # the newest sample's
-        self.swept_rad = 0.0  # angle the sweep has turned through, in its own direction
+        self.swept_rad = 0.0  # net angle the sweep has turned through, in its own direction (|_turn|)
         self._turn = 0.0  # accumulated signed angle change: its sign is the sweep's direction
         self._open: list[tuple[float, float, float]] = []  # (angle, range, time) of the open cluster
         self._since_open_rad = 0.0  # sweep since the open cluster's newest sample
@@ -96,9 +100,8 @@ class SweepDetector:
             if self.angle_rad is not None:
                 step = math.remainder(a - self.angle_rad, 2 * math.pi)
                 self._turn += step
-                progress = step * self.direction
-                self.swept_rad += max(0.0, progress)
-                self._since_open_rad += progress
+                self.swept_rad = abs(self._turn)
+                self._since_open_rad += step * self.direction
             self.angle_rad, self.time_s = a, t
             if self._open and self._since_open_rad > angular_reach(self.config, self._open[-1][1]):
                 closed += self._close()
