@@ -15,8 +15,9 @@ from test_pipeline import BEARING_BOUND, E_A, E_R, RANGE_BOUND
 from test_streaming import PERIOD, sectors
 
 from hilloc.config import load_calibration, load_hardware
+from hilloc.frames import LidarScan
 from hilloc.live.pipeline import LabPipeline
-from hilloc.perception.bar_detector import DetectorConfig
+from hilloc.perception.bar_detector import BarDetection, DetectorConfig
 from hilloc.simulation import lab
 from hilloc.simulation.scans import simulate_scan
 from hilloc.simulation.scene import Cylinder, Scene
@@ -95,3 +96,127 @@ def test_angle_jitter_inside_the_noise_bound_does_not_count_as_sweep(lab_files):
         assert result.status.ok, (result.lidar_id, result.time_s, result.status)
         assert contains(result.state.markers[0], BAR), (result.lidar_id, result.time_s, result.detections)
     assert folds >= 15
+
+
+# ----- when a pass over the marker's sector counts as complete (the open _sector_passed mutants) --
+#: A bar parked 1 m from lidar1, at -151 deg in lidar1's frame (behind it, left of its back).
+BEHIND = (-1.108, -2.005)
+REVOLUTION = int(round(1 / (5.5 * 500e-6)))  # samples of one turn (the simulator's A1 at 5.5 Hz)
+
+
+def sweep(scene, pose, lidar_id, t0, direction=-1):
+    """One noise-free revolution (noise 0 is inside every bound), clockwise as an A1 (-1) or
+    counter-clockwise (+1), from lidar-frame angle 0."""
+    times = t0 + 500e-6 * np.arange(REVOLUTION)
+    angles = [math.remainder(direction * 2 * math.pi * 5.5 * (t - t0), 2 * math.pi) for t in times.tolist()]
+    ranges = [scene.ray_cast((pose.x, pose.y), pose.heading + a, t)
+              for a, t in zip(angles, times.tolist(), strict=True)]  # fmt: skip
+    return LidarScan(lidar_id, "synthetic", float(times[0]), float(times[-1]), float(times[0]), np.array(angles),
+                     np.array(ranges), np.full(REVOLUTION, 47, dtype=np.uint8), times)  # fmt: skip
+
+
+def _seen(calibration, lidar_id, point, time_s):
+    c = calibration.lidar(lidar_id)
+    dx, dy = point[0] - c.x_m, point[1] - c.y_m
+    return BarDetection(lidar_id, math.remainder(math.atan2(dy, dx) - c.heading_rad, 2 * math.pi),
+                        math.hypot(dx, dy), time_s, 3)  # fmt: skip
+
+
+def first_fold(pipeline, scene, pose, sizes, direction=-1, others=("lidar2", "lidar3"), bar=BEHIND):
+    """Learn lidar1's background (10 turns, the bar parked from 1.0 s on), let the other lidars
+    fold exact detections of the bar (a tight set), then stream lidar1's next turns in sectors of
+    ``sizes``: how many samples lidar1 had streamed when its first fold came (None: none in 3 turns)."""
+    for k in range(10):
+        pipeline.stream(sweep(scene, pose, "lidar1", k * PERIOD, direction))
+    for t in (1.90, 1.95):
+        for lidar_id in others:
+            assert pipeline.fold(lidar_id, [_seen(pipeline.calibration, lidar_id, bar, t)]).status.ok
+    streamed = 0
+    for k in range(11, 14):
+        for part in sectors(sweep(scene, pose, "lidar1", k * PERIOD, direction), sizes):
+            streamed += len(part)
+            result = pipeline.stream(part)
+            if result is not None:
+                assert result.status.ok and contains(result.state.markers[0], bar)
+                assert any(d.lidar_id == "lidar1" for d in result.detections)
+                return streamed
+    return None
+
+
+def test_a_narrow_sector_past_the_wrap_is_folded_within_the_turn(lab_files):
+    """Kills ``_sector_passed__mutmut_55`` (the exit's distance taken modulo 3 pi). Input: a tight
+    set behind lidar1 (its sector within (-pi, -2 pi / 3) of lidar1's frame), lidar1's clockwise
+    turns from angle 0 in sectors of a third of a turn. Expected: the fold at the end of the
+    second sector (ending at 2 pi / 3, past the wrap and the sector's exit). The mutant takes the
+    exit's distance (exit - angle in (-2 pi, -pi)) modulo 3 pi, over half a turn, and waits for a
+    whole turn."""
+    hardware, calibration = lab_files
+    scene = Scene(robot=parked(BEHIND))
+    third = REVOLUTION // 3 + 1
+    assert first_fold(LabPipeline(hardware, calibration), scene, lab.LIDAR_POSES[0], (third,)) == 2 * third
+
+
+def test_a_counter_clockwise_sweep_folds_a_narrow_sector_within_the_turn(lab_files):
+    """Kills ``_sector_passed__mutmut_42`` (``direction == 0`` taken as ``direction == 1``). Input:
+    the same tight set, lidar1 turning counter-clockwise (the sweep's direction is learned from the
+    samples), in sectors of 7 samples. Expected: the fold as soon as the sweep has left the sector
+    (at 209 deg, before a whole turn). The mutant never folds a counter-clockwise pass of a
+    narrow sector, only whole turns."""
+    hardware, calibration = lab_files
+    scene = Scene(robot=parked(BEHIND))
+    n = first_fold(LabPipeline(hardware, calibration), scene, lab.LIDAR_POSES[0], (7,), direction=+1)
+    assert n is not None and n < REVOLUTION * 0.7
+
+
+def test_a_sector_of_half_a_turn_or_more_folds_whole_turns_only(lab_files):
+    """Kills ``_sector_passed__mutmut_33`` (``or`` taken as ``and``: a wide sector passed like a
+    narrow one). Input: lidar1 moved 5 cm outside the field's lower edge, facing away from it, the
+    set still the whole field (no other lidar folds), so lidar1's sector is the field's bearings:
+    just under half a turn, over it once widened. Expected: no fold before the sweep has turned a
+    whole turn plus twice the per-sample noise since the stream began (as a scan-wise step, a
+    revolution at a time). The mutant folds at the sector's exit, 0.78 of a turn in."""
+    hardware, calibration = lab_files
+    pose = Pose2D(0.16, -3.81, -math.pi / 2)
+    moved = replace(calibration.lidars[0], x_m=pose.x, y_m=pose.y, heading_rad=pose.heading)
+    calibration = replace(calibration, lidars=(moved, *calibration.lidars[1:]))
+    room = ((-4.0, -5.0), (5.0, -5.0), (5.0, 4.0), (-4.0, 4.0))
+    scene = Scene(room=room, robot=parked((0.5, -1.0)))
+    n = first_fold(LabPipeline(hardware, calibration), scene, pose, (5,), others=(), bar=(0.5, -1.0))
+    assert n is not None and n >= REVOLUTION * (1 + 2 * E_A / (2 * math.pi))
+
+
+def test_a_turn_of_exactly_the_whole_turn_bound_is_a_whole_turn(lab_files):
+    """Kills ``_sector_passed__mutmut_35`` (``>=`` taken as ``>`` in the whole-turn test). Input:
+    the set still the whole field (lidar1 inside it: a whole-circle sector), lidar1's clockwise
+    samples one at a time, the sample where the net turn first reaches 2 pi plus twice the noise
+    moved (by less than the sample spacing, inside the noise bound) to make the turn exactly that
+    float. Expected: the fold at that sample. The mutant waits for the next one."""
+    hardware, calibration = lab_files
+    pipeline, pose = LabPipeline(hardware, calibration), lab.LIDAR_POSES[0]
+    scene = Scene(robot=parked((0.5, -0.2)))
+    for k in range(10):
+        pipeline.stream(sweep(scene, pose, "lidar1", k * PERIOD))
+    target = 2 * math.pi + 2 * pipeline.detector.bearing_noise_rad  # as ``_sector_passed`` forms it
+    turn, previous, streamed = 0.0, None, []
+    samples = [part for k in (11, 12) for part in sectors(sweep(scene, pose, "lidar1", k * PERIOD), (1,))]
+    for part in samples:
+        a = float(part.angles_rad[0])
+        if previous is not None:
+            step = math.remainder(a - previous, 2 * math.pi)
+            if abs(turn + step) >= target:  # the sample that completes the turn: make it exact
+                wanted = -target - turn
+                a = next(b for b in (previous + wanted, math.nextafter(previous + wanted, 0.0),
+                                     math.nextafter(previous + wanted, -1.0))
+                         if turn + math.remainder(b - previous, 2 * math.pi) == -target)  # fmt: skip
+                assert abs(a - float(part.angles_rad[0])) < math.radians(1.0)
+                part = replace(part, angles_rad=np.array([a]))
+                step = math.remainder(a - previous, 2 * math.pi)
+            turn += step
+        previous = a
+        streamed.append(part)
+        if abs(turn) >= target:
+            break
+    assert abs(turn) == target
+    results = [pipeline.stream(part) for part in streamed]
+    assert all(r is None for r in results[:-1]) and results[-1] is not None
+    assert results[-1].status.ok and contains(results[-1].state.markers[0], (0.5, -0.2))
