@@ -33,11 +33,16 @@ marker set grown by v_max times the time between the sets and the cluster; else 
 provably clutter and dropped (counted as ``outside_sector``). The kept ones are folded in
 together, each at its own time, once the sweep is past the sector's far end (and no open
 cluster reaches into it). While the sector is half the circle or more (e.g. the set is the
-whole field), the window is a full revolution of the sweep instead, as scan-wise. The live
-service and replay use ``stream``. The sweep is taken to be continuous: a sector dropped by
-a full reader queue (counted in the reader's ``scans_dropped``) could hide the bar's pass,
-as a scan with missing samples could scan-wise; a break of ``MAX_GAP_S`` or more (an
-unplug) is detected and the pass it cuts is not folded in (counted in ``sweep_breaks``).
+whole field), the window is a full revolution of the sweep instead, as scan-wise. How far the
+sweep has come is the net turn of the sample angles (``SweepDetector.swept_rad``), never the
+sum of their forward steps (the angles jitter within the per-sample noise, and those steps add
+up: review 6); the head's angle at the window's first and newest sample is within that noise
+of theirs, so the sector is widened by twice the noise and a full revolution is 2 pi plus twice
+the noise of net turn. The live service and replay use ``stream``. The sweep is taken to be
+continuous: a sector dropped by a full reader queue (counted in the reader's ``scans_dropped``)
+could hide the bar's pass, as a scan with missing samples could scan-wise; a break of
+``MAX_GAP_S`` or more (an unplug) is detected and the pass it cuts is not folded in (counted in
+``sweep_breaks``).
 
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
 marker set starts over (counted as a re-initialisation): from the positions that every lidar's
