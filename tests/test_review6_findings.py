@@ -220,3 +220,69 @@ def test_a_turn_of_exactly_the_whole_turn_bound_is_a_whole_turn(lab_files):
     results = [pipeline.stream(part) for part in streamed]
     assert all(r is None for r in results[:-1]) and results[-1] is not None
     assert results[-1].status.ok and contains(results[-1].state.markers[0], (0.5, -0.2))
+
+
+# ----- a whole turn of the sweep is not a pass when the marker moves with the sweep ---------------
+def _circling(v_mps, radius_m, pose):
+    """Clockwise around ``pose`` (with an A1's sweep) at ``v_mps``, from 1.0 s on (out of the
+    room before, while the background is learned)."""
+
+    def path(t):
+        a = 0.3 - v_mps / radius_m * t
+        return Pose2D(pose.x + radius_m * math.cos(a), pose.y + radius_m * math.sin(a), 0.0)
+
+    return lambda t: path(t) if t >= 1.0 else Pose2D(50.0, 50.0, 0.0)
+
+
+def _fine_sweep(scene, pose, lidar_id, t0):
+    """One noise-free clockwise revolution at 5.5 Hz, a sample every 100 us."""
+    times = t0 + 100e-6 * np.arange(int(round(1 / (5.5 * 100e-6))))
+    angles = np.array([math.remainder(-2 * math.pi * 5.5 * t, 2 * math.pi) for t in times.tolist()])
+    ranges = np.array([scene.ray_cast((pose.x, pose.y), pose.heading + a, t)
+                       for a, t in zip(angles.tolist(), times.tolist(), strict=True)])  # fmt: skip
+    keep = np.isfinite(ranges)
+    return LidarScan(lidar_id, "synthetic", float(times[0]), float(times[-1]), float(times[0]), angles[keep],
+                     ranges[keep], np.full(int(keep.sum()), 47, dtype=np.uint8), times[keep])  # fmt: skip
+
+
+@pytest.mark.xfail(strict=True, reason="review 6 finding, fixed in the next commit")
+def test_a_whole_turn_is_no_pass_over_a_marker_moving_with_the_sweep(lab_files):
+    """Input: a thin bar (2 mm) circling lidar1 clockwise at 0.5 m, at v_max = 1 m/s (2 rad/s,
+    with the sweep); twelve thin chair legs 1 m round lidar1; lidar1's noise-free samples every
+    100 us in sectors of 10; lidar2 and lidar3 folding exact detections of the bar every 10 ms (a
+    tight set). Expected: every fold of lidar1 ok and holding the bar. Seen: the previous fold came
+    4 deg after the sweep had passed the bar; the sweep then turned 2 pi + 0.28 rad (the whole-turn
+    rule: "a whole revolution since the last fold passed the sector, wherever it is") while the
+    bar moved 0.38 rad ahead of it, so the window held no sample of the bar, only a leg: the fold
+    at t = 3.865 emptied the set (a re-initialisation, with every noise inside its bound)."""
+    hardware, calibration = lab_files
+    pose = lab.LIDAR_POSES[0]
+    lidars = (replace(calibration.lidars[0], bearing_bound_rad=math.radians(0.6), range_bound_m=0.01),
+              *(replace(c, bearing_bound_rad=math.radians(0.3), range_bound_m=0.005) for c in calibration.lidars[1:]))
+    calibration = replace(calibration, max_speed_mps=1.0, lidars=lidars)
+    robot = _circling(1.0, 0.5, pose)
+    legs = tuple(Cylinder(0.002, parked((pose.x + math.cos(b), pose.y + math.sin(b))))
+                 for b in np.linspace(0.0, 2 * math.pi, 12, endpoint=False).tolist())  # fmt: skip
+    scene = Scene(robot=robot, bar_radius_m=0.002, clutter=legs)
+    detector = DetectorConfig(bar_radius_m=0.002, bearing_noise_rad=0.0, range_noise_m=0.0, margin_m=0.05)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    events = []
+    for k in range(22):
+        scan = _fine_sweep(scene, pose, "lidar1", k * PERIOD)
+        events += [(part.t_end_s, part) for part in (sectors(scan, (10,)) if k >= 10 else [scan])]
+    events += [(t + dt, (lidar_id, t + dt)) for t in np.arange(11 * PERIOD, 22 * PERIOD, 0.01).tolist()
+               for lidar_id, dt in (("lidar2", 0.0), ("lidar3", 0.005))]  # fmt: skip
+    folds = 0
+    for _, event in sorted(events, key=lambda e: e[0]):
+        if isinstance(event, tuple):
+            lidar_id, t = event
+            p = robot(t)
+            result = pipeline.fold(lidar_id, [_seen(calibration, lidar_id, (p.x, p.y), t)])
+        else:
+            result = pipeline.stream(event)
+            folds += result is not None
+        if result is not None:
+            p = robot(result.time_s)
+            assert result.status.ok, (result.lidar_id, result.time_s, result.detections)
+            assert contains(result.state.markers[0], (p.x, p.y)), (result.lidar_id, result.time_s)
+    assert folds >= 10
