@@ -16,7 +16,7 @@ from test_streaming import PERIOD, sectors
 
 from hilloc.config import load_calibration, load_hardware
 from hilloc.frames import LidarScan
-from hilloc.live.pipeline import LabPipeline
+from hilloc.live.pipeline import LabPipeline, _elapsed_at_most, whole_turn_rad
 from hilloc.perception.bar_detector import BarDetection, DetectorConfig
 from hilloc.simulation import lab
 from hilloc.simulation.scans import simulate_scan
@@ -68,9 +68,10 @@ def _leg_behind_the_bar():
     return (pose.x + 1.4 * math.cos(bearing), pose.y + 1.4 * math.sin(bearing))
 
 
-def test_angle_jitter_inside_the_noise_bound_does_not_count_as_sweep(lab_files):
+@pytest.mark.parametrize(("seed", "size"), [(0, 10), (1, 1)])
+def test_angle_jitter_inside_the_noise_bound_does_not_count_as_sweep(lab_files, seed, size):
     """Input: the three lab lidars' simulated revolutions (``simulate_scan``, bearing noise
-    uniform in +-1 deg per sample, ~1 deg apart, seed 0), streamed in sectors of 10 samples; the
+    uniform in +-1 deg per sample, ~1 deg apart, seed 0 / 1), streamed in sectors of 10 / 1; the
     robot parked at BAR, a chair leg just beside the bar's bearing from lidar1 and behind it.
     Expected: every fold ok and holding BAR, as every scan-wise step on the same revolutions does.
     Seen: ``SweepDetector.swept_rad`` summed max(0, step) over the samples, so the jitter of the
@@ -78,17 +79,18 @@ def test_angle_jitter_inside_the_noise_bound_does_not_count_as_sweep(lab_files):
     head turned: the full-revolution rule fired 0.36 rad before the sweep came back to the bar,
     with only the leg pending (lidar3, the leg seen at t = 2.523); the fold took the leg for the
     marker and every later set, reported ok, missed BAR (8 of 17 folds; seed 1 in sectors of one
-    sample: 14 of 17)."""
+    sample: 14 of 17, from lidar3's fold at 2.160). The second case also fails with the new pass
+    rule if the sweep's forward steps are summed again."""
     hardware, calibration = lab_files
     scene = Scene(robot=parked(BAR), clutter=(Cylinder(0.015, parked(_leg_behind_the_bar())),))
     detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
-    scans = revolutions(scene, 16, seed=0)
+    scans = revolutions(scene, 16, seed=seed)
     scan_wise = LabPipeline(hardware, calibration, detector)
     for scan in scans:
         result = scan_wise.process(scan)
         assert result is None or (result.status.ok and contains(result.state.markers[0], BAR))
     sector_wise, folds = LabPipeline(hardware, calibration, detector), 0
-    for sector in streamed(scans, 10):
+    for sector in streamed(scans, size):
         result = sector_wise.stream(sector)
         if result is None:
             continue
@@ -168,13 +170,13 @@ def test_a_counter_clockwise_sweep_folds_a_narrow_sector_within_the_turn(lab_fil
     assert n is not None and n < REVOLUTION * 0.7
 
 
-def test_a_sector_of_half_a_turn_or_more_folds_whole_turns_only(lab_files):
-    """Kills ``_sector_passed__mutmut_33`` (``or`` taken as ``and``: a wide sector passed like a
-    narrow one). Input: lidar1 moved 5 cm outside the field's lower edge, facing away from it, the
-    set still the whole field (no other lidar folds), so lidar1's sector is the field's bearings:
-    just under half a turn, over it once widened. Expected: no fold before the sweep has turned a
-    whole turn plus twice the per-sample noise since the stream began (as a scan-wise step, a
-    revolution at a time). The mutant folds at the sector's exit, 0.78 of a turn in."""
+def test_a_sector_of_more_than_half_a_turn_is_folded_once_passed(lab_files):
+    """A wide sector short of the whole circle is passed like a narrow one (the whole-turn rule is
+    for the whole circle only; kills ``if sector.width >= 2 * math.pi`` taken back to the old
+    ``>= math.pi``, which waits for a whole turn). Input: lidar1 moved 5 cm outside the field's
+    lower edge, facing away from it, the set still the whole field (no other lidar folds), so
+    lidar1's sector is the field's bearings: just under half a turn, over it once widened.
+    Expected: the fold as soon as the sweep has left the sector, 0.78 of a turn in."""
     hardware, calibration = lab_files
     pose = Pose2D(0.16, -3.81, -math.pi / 2)
     moved = replace(calibration.lidars[0], x_m=pose.x, y_m=pose.y, heading_rad=pose.heading)
@@ -182,25 +184,30 @@ def test_a_sector_of_half_a_turn_or_more_folds_whole_turns_only(lab_files):
     room = ((-4.0, -5.0), (5.0, -5.0), (5.0, 4.0), (-4.0, 4.0))
     scene = Scene(room=room, robot=parked((0.5, -1.0)))
     n = first_fold(LabPipeline(hardware, calibration), scene, pose, (5,), others=(), bar=(0.5, -1.0))
-    assert n is not None and n >= REVOLUTION * (1 + 2 * E_A / (2 * math.pi))
+    assert n is not None and n < REVOLUTION * 0.8
 
 
 def test_a_turn_of_exactly_the_whole_turn_bound_is_a_whole_turn(lab_files):
     """Kills ``_sector_passed__mutmut_35`` (``>=`` taken as ``>`` in the whole-turn test). Input:
     the set still the whole field (lidar1 inside it: a whole-circle sector), lidar1's clockwise
-    samples one at a time, the sample where the net turn first reaches 2 pi plus twice the noise
-    moved (by less than the sample spacing, inside the noise bound) to make the turn exactly that
-    float. Expected: the fold at that sample. The mutant waits for the next one."""
+    samples one at a time, the sample where the net turn first reaches ``whole_turn_rad`` (2 pi,
+    twice the noise, the marker's possible turn meanwhile) moved (by less than the sample
+    spacing, inside the noise bound) to make the turn exactly that float. Expected: the fold at
+    that sample. The mutant waits for the next one."""
     hardware, calibration = lab_files
     pipeline, pose = LabPipeline(hardware, calibration), lab.LIDAR_POSES[0]
     scene = Scene(robot=parked((0.5, -0.2)))
     for k in range(10):
         pipeline.stream(sweep(scene, pose, "lidar1", k * PERIOD))
-    target = 2 * math.pi + 2 * pipeline.detector.bearing_noise_rad  # as ``_sector_passed`` forms it
+    jitter = 2 * pipeline.detector.bearing_noise_rad
     turn, previous, streamed = 0.0, None, []
     samples = [part for k in (11, 12) for part in sectors(sweep(scene, pose, "lidar1", k * PERIOD), (1,))]
+    first_s = float(samples[0].sample_times_s[0])
     for part in samples:
         a = float(part.angles_rad[0])
+        # as ``_sector_passed`` forms it at this sample's time (the window began at the first)
+        elapsed = _elapsed_at_most(float(part.sample_times_s[0]), first_s)
+        target = whole_turn_rad(calibration.max_speed_mps, elapsed, pipeline.detector.min_range_m, jitter)
         if previous is not None:
             step = math.remainder(a - previous, 2 * math.pi)
             if abs(turn + step) >= target:  # the sample that completes the turn: make it exact
@@ -245,7 +252,6 @@ def _fine_sweep(scene, pose, lidar_id, t0):
                      ranges[keep], np.full(int(keep.sum()), 47, dtype=np.uint8), times[keep])  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="review 6 finding, fixed in the next commit")
 def test_a_whole_turn_is_no_pass_over_a_marker_moving_with_the_sweep(lab_files):
     """Input: a thin bar (2 mm) circling lidar1 clockwise at 0.5 m, at v_max = 1 m/s (2 rad/s,
     with the sweep); twelve thin chair legs 1 m round lidar1; lidar1's noise-free samples every
@@ -286,3 +292,41 @@ def test_a_whole_turn_is_no_pass_over_a_marker_moving_with_the_sweep(lab_files):
             assert result.status.ok, (result.lidar_id, result.time_s, result.detections)
             assert contains(result.state.markers[0], (p.x, p.y)), (result.lidar_id, result.time_s)
     assert folds >= 10
+
+
+def test_a_whole_circle_sector_waits_for_the_marker_moving_with_the_sweep(lab_files):
+    """Input: as above but lidar1 alone (the set still the whole field: lidar1, inside it, has a
+    whole-circle sector), four legs 1 m away on the side away from the bar, the bar 0.03 rad
+    behind the sweep's start when lidar1's stream begins, circling with it at 2 rad/s.
+    Expected: every fold ok and holding the bar. Seen (main at 5584846 and with the net-turn fix
+    alone): the whole turn since the stream began passed while the bar stayed ahead of the
+    sweep; the fold at t = 1.936 held the legs only and the set missed the bar. Fixed: a
+    whole-circle window is a whole turn plus the marker's possible turn meanwhile (v_max over
+    the detector's minimum range, ``whole_turn_rad``)."""
+    hardware, calibration = lab_files
+    pose = lab.LIDAR_POSES[0]
+    lidar1 = replace(calibration.lidars[0], bearing_bound_rad=math.radians(0.6), range_bound_m=0.01)
+    calibration = replace(calibration, max_speed_mps=1.0, lidars=(lidar1, *calibration.lidars[1:]))
+    start = 10 * PERIOD  # lidar1's first streamed sample, at lidar angle 0
+
+    def path(t):
+        a = pose.heading + 0.03 - 2.0 * (t - start)
+        return Pose2D(pose.x + 0.5 * math.cos(a), pose.y + 0.5 * math.sin(a), 0.0)
+
+    robot = lambda t: path(t) if t >= 1.0 else Pose2D(50.0, 50.0, 0.0)  # noqa: E731
+    legs = tuple(Cylinder(0.002, parked((pose.x + math.cos(pose.heading + b), pose.y + math.sin(pose.heading + b))))
+                 for b in (2.2, 2.8, 3.4, 4.0))  # fmt: skip
+    scene = Scene(robot=robot, bar_radius_m=0.002, clutter=legs)
+    detector = DetectorConfig(bar_radius_m=0.002, bearing_noise_rad=0.0, range_noise_m=0.0, margin_m=0.05)
+    pipeline, folds = LabPipeline(hardware, calibration, detector), 0
+    for k in range(16):
+        scan = _fine_sweep(scene, pose, "lidar1", k * PERIOD)
+        for part in sectors(scan, (10,)) if k >= 10 else [scan]:
+            result = pipeline.stream(part)
+            if result is None:
+                continue
+            folds += 1
+            p = robot(result.time_s)
+            assert result.status.ok, (result.time_s, result.detections)
+            assert contains(result.state.markers[0], (p.x, p.y)), (result.time_s, result.detections)
+    assert folds >= 3

@@ -31,18 +31,25 @@ scan-wise one. A closed cluster is kept for its sector only if it can be the mar
 bearing arc (alpha + L_theta +- e_a, at its own time) meets the bearings from L_xy to the
 marker set grown by v_max times the time between the sets and the cluster; else it is
 provably clutter and dropped (counted as ``outside_sector``). The kept ones are folded in
-together, each at its own time, once the sweep is past the sector's far end (and no open
-cluster reaches into it). While the sector is half the circle or more (e.g. the set is the
-whole field), the window is a full revolution of the sweep instead, as scan-wise. How far the
-sweep has come is the net turn of the sample angles (``SweepDetector.swept_rad``), never the
-sum of their forward steps (the angles jitter within the per-sample noise, and those steps add
-up: review 6); the head's angle at the window's first and newest sample is within that noise
-of theirs, so the sector is widened by twice the noise and a full revolution is 2 pi plus twice
-the noise of net turn. The live service and replay use ``stream``. The sweep is taken to be
-continuous: a sector dropped by a full reader queue (counted in the reader's ``scans_dropped``)
-could hide the bar's pass, as a scan with missing samples could scan-wise; a break of
-``MAX_GAP_S`` or more (an unplug) is detected and the pass it cuts is not folded in (counted in
-``sweep_breaks``).
+together, each at its own time, once the window (the samples since the last fold) holds a
+pass: the sector, taken of the marker set grown to hold the marker at every time of the
+window, lies between the window's first sample and its newest one in the sweep's direction,
+and no open cluster reaches into it. Then the sweep's bearing minus the marker's went from
+<= 0 to >= 0 within the window, so the beam met the bar in it, however the bar moved (a
+sector of the marker's bearings *now* only, or "a whole turn wherever the sector is", lets a
+marker moving with the sweep stay ahead of it: review 6). A sector of the whole circle (the
+lidar may be inside the marker set) bounds no bearing: the window is then a whole turn plus
+how far the marker's bearing may turn with the sweep meanwhile, v_max over the detector's
+minimum range (``whole_turn_rad``: the marker is taken to stay at least that far from the
+lidar; nearer, its samples are never foreground). How far the sweep has come is the net
+turn of the sample angles (``SweepDetector.swept_rad``), never the sum of their forward steps
+(the angles jitter within the per-sample noise, and those steps add up: review 6); the head's
+angle at the window's first and newest sample is within that noise of theirs, so the sector
+is widened by twice the noise and a whole turn takes twice the noise more of net turn. The
+live service and replay use ``stream``. The sweep is taken to be continuous: a sector dropped
+by a full reader queue (counted in the reader's ``scans_dropped``) could hide the bar's pass,
+as a scan with missing samples could scan-wise; a break of ``MAX_GAP_S`` or more (an unplug)
+is detected and the pass it cuts is not folded in (counted in ``sweep_breaks``).
 
 An empty set (a bound or an assumption violated) is reported in the step's result, and the
 marker set starts over (counted as a re-initialisation): from the positions that every lidar's
@@ -126,6 +133,16 @@ def fold_late(estimator, measurement, late_by: float):
     return status, True
 
 
+def whole_turn_rad(v_max_mps: float, elapsed_s: float, min_range_m: float, jitter_rad: float) -> float:
+    """The net turn of the sample angles that holds a pass over a marker that may be at any
+    bearing: a whole turn, the angles' noise (``jitter_rad``), and how far the marker's bearing
+    may have turned with the sweep in ``elapsed_s`` (v_max over the nearest it is seen from the
+    lidar, the detector's minimum range); infinite without a minimum range."""
+    if min_range_m <= 0.0:
+        return math.inf
+    return math.nextafter(2 * math.pi + jitter_rad + v_max_mps * elapsed_s / min_range_m, math.inf)
+
+
 def _plus(gap_s: float, bound_s: float) -> float:
     """gap + bound, rounded up (the gap itself when there is no bound)."""
     return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
@@ -139,6 +156,8 @@ class _Sweep:
     detector: SweepDetector
     pending: list[BarDetection] = field(default_factory=list)
     window_start_rad: float = 0.0
+    window_start_s: float | None = None  # the time and angle of the window's first sample
+    window_start_angle_rad: float = 0.0
     restarts: int = 0  # the detector's breaks already handled
     time_bound_s: float = 0.0  # the largest clock bound of the samples since the last fold
 
@@ -239,12 +258,18 @@ class LabPipeline:
             return None
         sweep = self._sweeps[scan.lidar_id]
         sweep.time_bound_s = max(sweep.time_bound_s, scan.time_bound_s)
-        closed = sweep.detector.feed(self._corrected(scan))
+        scan = self._corrected(scan)
+        if sweep.window_start_s is None and len(scan):
+            sweep.window_start_s = float(scan.sample_times_s[0])
+            sweep.window_start_angle_rad = float(scan.angles_rad[0])
+        closed = sweep.detector.feed(scan)
         if sweep.detector.restarts != sweep.restarts:
             # A break in the sweep: the pass being collected is incomplete and is not folded in.
             self.sweep_breaks += sweep.detector.restarts - sweep.restarts
             sweep.restarts, sweep.pending = sweep.detector.restarts, []
             sweep.window_start_rad = sweep.detector.restarted_at_rad
+            sweep.window_start_s = sweep.detector.restarted_at_s
+            sweep.window_start_angle_rad = sweep.detector.restarted_at_angle_rad
         for detection in closed:
             if self._may_be_marker(scan.lidar_id, detection):
                 sweep.pending.append(detection)
@@ -253,18 +278,24 @@ class LabPipeline:
         if not self._sector_passed(scan.lidar_id, sweep):
             return None
         group, sweep.pending = tuple(sweep.pending), []
-        sweep.window_start_rad = sweep.detector.swept_rad
+        detector = sweep.detector
+        sweep.window_start_rad, sweep.window_start_s = detector.swept_rad, detector.time_s
+        sweep.window_start_angle_rad = detector.angle_rad
         bound, sweep.time_bound_s = sweep.time_bound_s, 0.0
         return self._fold(scan.lidar_id, group, bound)
 
-    def _grown_markers(self, time_s: float, time_bound_s: float = 0.0) -> tuple[ConvexPolygon, ...]:
+    def _grown_markers(
+        self, time_s: float, time_bound_s: float = 0.0, since_s: float | None = None
+    ) -> tuple[ConvexPolygon, ...]:
         """The marker sets grown to hold the markers at ``time_s`` (before or after the sets'
-        time; the gap bounded above, plus a clock bound)."""
+        time; the gap bounded above, plus a clock bound), and with ``since_s`` at every time
+        from ``since_s`` to ``time_s``."""
         state = self.localizer.state
         if self.time_s is None:
             return state.markers
-        later, earlier = max(time_s, self.time_s), min(time_s, self.time_s)
-        gap = _plus(_elapsed_at_most(later, earlier), time_bound_s)
+        times = (time_s,) if since_s is None else (time_s, since_s)
+        gap = max(_elapsed_at_most(max(t, self.time_s), min(t, self.time_s)) for t in times)
+        gap = _plus(gap, time_bound_s)
         markers, _ = self.localizer.motion.propagate(state.markers, state.heading, gap)
         return markers
 
@@ -278,9 +309,10 @@ class LabPipeline:
 
     def _sector_passed(self, lidar_id: str, sweep: _Sweep) -> bool:
         """Whether the pending candidates hold every candidate of a whole pass over the
-        markers' sector: since the last fold the sweep has come from before the sector's near
-        end to past its far end, and no open cluster reaches into it. A sector of half the
-        circle or more: a whole revolution since the last fold."""
+        markers' sector (module doc): the sector, of the marker's bearings over the whole window,
+        lies between the window's first sample and the newest one, and no open cluster reaches
+        into it. A sector of the whole circle: a whole turn, plus how far the marker's bearing
+        may have turned meanwhile."""
         if not sweep.pending:
             return False
         detector = sweep.detector
@@ -291,22 +323,23 @@ class LabPipeline:
         jitter = 2 * detector.config.bearing_noise_rad
         k = self.lidar_index[lidar_id]
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
-        grown = self._grown_markers(detector.time_s, sweep.time_bound_s)
+        # The sector holds the marker's bearings over the whole window, not only now: the marker
+        # is then swept within the window however it moves (review 6).
+        grown = self._grown_markers(detector.time_s, sweep.time_bound_s, sweep.window_start_s)
         world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
         heading = sensor.heading
         sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD + jitter)
         if any(a in sector for a in detector.open_angles):
             return False
-        whole_turn = swept >= 2 * math.pi + jitter
-        if sector.width >= math.pi or whole_turn:
-            # A whole revolution since the last fold passed the sector, wherever it is (whole
-            # revolutions, as a remote node sends them, end at the same angle every time).
-            return whole_turn
+        if sector.width >= 2 * math.pi:
+            elapsed = _plus(_elapsed_at_most(detector.time_s, sweep.window_start_s), sweep.time_bound_s)
+            return swept >= whole_turn_rad(self.calibration.max_speed_mps, elapsed, self.detector.min_range_m, jitter)
         if detector.direction == 0:
             return False
-        exit_rad = sector.lo if detector.direction < 0 else sector.hi
-        past = ((exit_rad - detector.angle_rad) * -detector.direction) % (2 * math.pi)
-        return past < math.pi and swept >= sector.width + past
+        # From the window's first sample to the sector's near end, in the sweep's direction.
+        entry_rad = sector.hi if detector.direction < 0 else sector.lo
+        ahead = ((entry_rad - sweep.window_start_angle_rad) * detector.direction) % (2 * math.pi)
+        return swept >= ahead + sector.width
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log

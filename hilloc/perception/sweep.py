@@ -25,7 +25,8 @@ The net turn is the head's within twice the noise (its first and newest sample's
 
 A break in the sweep (no valid sample for ``MAX_GAP_S``) restarts it: the open cluster and
 the candidates closed in the same call before the break are dropped (never folded in), and
-``restarts`` / ``restarted_at_rad`` tell the caller that the pass it was collecting is cut.
+``restarts`` / ``restarted_at_rad`` (``_s``, ``_angle_rad``) tell the caller that the pass it
+was collecting is cut, and where, when and at which angle the sweep took up again.
 """
 
 from __future__ import annotations
@@ -74,6 +75,8 @@ class SweepDetector:
         self._since_open_rad = 0.0  # sweep since the open cluster's newest sample
         self.restarts = 0  # breaks in the sweep so far
         self.restarted_at_rad = 0.0  # swept_rad at the last break
+        self.restarted_at_s: float | None = None  # the time of the first sample after it
+        self.restarted_at_angle_rad: float | None = None  # and its angle
 
     @property
     def direction(self) -> int:
@@ -96,7 +99,7 @@ class SweepDetector:
             if self.time_s is not None and t - self.time_s > MAX_GAP_S:
                 self._open, closed, self.angle_rad = [], [], None
                 self.restarts += 1
-                self.restarted_at_rad = self.swept_rad
+                self.restarted_at_rad, self.restarted_at_s, self.restarted_at_angle_rad = self.swept_rad, t, a
             if self.angle_rad is not None:
                 step = math.remainder(a - self.angle_rad, 2 * math.pi)
                 self._turn += step
