@@ -2,8 +2,10 @@
 (``LabPipeline.stream``, ``SweepDetector``; main at 5584846).
 
 Each test is one concrete, deterministic input (sample streams through the public ``stream``,
-every noise inside its bound) and failed on the code under review. Containment is decided
-exactly (``exact_oracle.contains``: fractions.Fraction on the float vertices).
+every noise inside its bound). The findings' tests failed on the code under review; the kill
+tests pin when a pass over the marker's sector counts as complete (each fails on the mutant it
+names). Containment is decided exactly (``exact_oracle.contains``: fractions.Fraction on the
+float vertices).
 """
 
 import math
