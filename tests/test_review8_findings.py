@@ -1,0 +1,98 @@
+"""Counterexamples from the eighth adversarial review: the interval/SIVIA core (main at 906e4cc).
+
+Each test is one concrete, deterministic input and fails on the code under review. Decisions are
+exact: ``fractions.Fraction`` on the float inputs; no float tolerance is used near a decision.
+"""
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from hilloc.intervals import boolean as b
+from hilloc.intervals import kernels
+from hilloc.intervals.boxes import IntervalArray
+from hilloc.intervals.inclusion import all_of, strengthen
+from hilloc.intervals.paver import pave
+from hilloc.intervals.room import (
+    DataAssociation,
+    InRoom,
+    LegIn,
+    RangeData,
+    RoomMap,
+    SensorRing,
+    point_remoteness,
+    remoteness_boxes,
+)
+
+# ----- the cone's apex on a segment: eq. (5) gives 0, Table A.1/B.1's tests (6)-(8) miss it ------
+# A 4 m square room; one sonar 0.5 m to the robot's left (robot frame (0, 0.5)), pointing to the
+# robot's right (heading -pi/2), half-aperture 0.2 rad. At the configuration (2, 3.5, 0) the sonar
+# sits at (2, 4) exactly, on the top wall (4, 4) -> (0, 4), its cone pointing down into the room.
+# Eq. (5): s is on the reflecting side (det = 0, eq. 2) and s itself is a point of [a, b] inside
+# the cone (eq. 4 holds for m = s: both determinants are 0), so the remoteness is 0. Table A.1
+# takes the minimum over h, a, b, h1, h2 only: h = s has no direction for test (6), and test (8)
+# assumes s strictly on the left (sa and sb are then less than a half-turn apart); here both edges
+# point into the room, so every candidate of the top wall fails and the bottom wall's 4 m wins.
+SQUARE = RoomMap.from_loops([[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]])
+LEFT_SONAR = SensorRing(np.array([0.0]), np.array([0.5]), np.array([-math.pi / 2]), np.array([0.2]))
+ON_THE_WALL = np.array([2.0, 3.5, 0.0])
+
+
+def sonar_on_a_segment(pose) -> bool:
+    """Exactly: at heading 0 the sonar is at (x + x~, y + y~); is that a point of a map segment?"""
+    assert pose[2] == 0.0  # cos 0 = 1 and sin 0 = 0 exactly, so the sonar's position is rational
+    sx = Fraction(float(pose[0])) + Fraction(float(LEFT_SONAR.x[0]))
+    sy = Fraction(float(pose[1])) + Fraction(float(LEFT_SONAR.y[0]))
+    for ax, ay, bx, by in zip(SQUARE.ax, SQUARE.ay, SQUARE.bx, SQUARE.by, strict=True):
+        ax, ay, bx, by = (Fraction(float(v)) for v in (ax, ay, bx, by))
+        on_line = (bx - ax) * (sy - ay) - (by - ay) * (sx - ax) == 0
+        if on_line and min(ax, bx) <= sx <= max(ax, bx) and min(ay, by) <= sy <= max(ay, by):
+            return True
+    return False
+
+
+@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
+@pytest.mark.parametrize("compiled", [False, True] if kernels.AVAILABLE else [False])
+def test_remoteness_of_a_cone_whose_apex_lies_on_a_wall_contains_zero(compiled):
+    """Input: the sensor box {(2, 4)} x heading {-pi/2} (the point configuration above), half-aperture
+    0.2, the square room. Expected: an interval holding 0, eq. (5)'s remoteness (the apex (2, 4) is
+    a point of the top wall, decided in rationals). Seen: [3.99999999999999, 4.00000000000001] (the
+    bottom wall), in the numpy reference and the kernel alike, and point_remoteness says 4."""
+    assert sonar_on_a_segment(ON_THE_WALL)
+    point = IntervalArray.point(np.array([2.0])), IntervalArray.point(np.array([4.0]))
+    heading = IntervalArray.point(np.array([-math.pi / 2]))
+    r = remoteness_boxes(*point, heading, np.array([0.2]), SQUARE, within=np.array([10.0]), compiled=compiled)
+    assert r.lo[0] <= 0.0 <= r.hi[0], (r.lo[0], r.hi[0])
+    u1 = (math.cos(-math.pi / 2 - 0.2), math.sin(-math.pi / 2 - 0.2))
+    u2 = (math.cos(-math.pi / 2 + 0.2), math.sin(-math.pi / 2 + 0.2))
+    assert point_remoteness(2.0, 4.0, u1, u2, SQUARE) == 0.0
+
+
+@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
+def test_an_inner_box_of_dat_holds_no_configuration_with_the_apex_on_a_wall():
+    """Input: [d] = 4 m +- 2 % for the sonar, the box [1.9, 2.1] x [3.499, 3.5] x [0, 0.001]. It holds
+    (2, 3.5, 0), whose remoteness is 0 (apex on the top wall, decided in rationals), not in
+    [3.92, 4.08]. Expected: dat not 1 on the box. Seen: dat = 1 (the box would be stored inner)."""
+    ranges = RangeData(np.array([4.0]), np.array([0.02]))
+    lo, hi = np.array([[1.9, 3.499, 0.0]]), np.array([[2.1, 3.5, 0.001]])
+    assert np.all((lo[0] <= ON_THE_WALL) & (hi[0] >= ON_THE_WALL)) and sonar_on_a_segment(ON_THE_WALL)
+    assert not Fraction(float(ranges.lower[0])) <= 0  # r = 0 is outside [d]: the point is inconsistent
+    assert DataAssociation(SQUARE, LEFT_SONAR, ranges)(lo, hi)[0, 0] != b.TRUE
+
+
+@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
+def test_sivia_keeps_a_configuration_whose_sonar_touches_a_wall():
+    """Input: d = 0 (so [d] = [0, 0]), the test in_room & all_of(strengthen(dat, leg_in)) over
+    [0, 4]^2 x [0, 2 pi], eps = 0.05. The truth (2, 3.5, 0) is in the room (in_room: its centre is
+    0.5 m from every wall) and its one range is exact (r = 0, apex on the top wall, decided in
+    rationals). Expected: a nonempty outer set holds the truth. Seen: 4484 outer boxes (the
+    configurations whose cone straddles a wall's line at its apex), none holding the truth."""
+    assert sonar_on_a_segment(ON_THE_WALL)
+    ranges = RangeData(np.array([0.0]), np.array([0.02]))
+    test = InRoom(SQUARE) & all_of(strengthen(DataAssociation(SQUARE, LEFT_SONAR, ranges),
+                                              LegIn(SQUARE, LEFT_SONAR, ranges)))  # fmt: skip
+    paving = pave(np.array([0.0, 0.0, 0.0]), np.array([4.0, 4.0, math.nextafter(2 * math.pi, 7.0)]), test, 0.05)
+    assert not paving.is_empty
+    assert paving.contains(ON_THE_WALL)
