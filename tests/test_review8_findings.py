@@ -53,13 +53,14 @@ def sonar_on_a_segment(pose) -> bool:
     return False
 
 
-@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
 @pytest.mark.parametrize("compiled", [False, True] if kernels.AVAILABLE else [False])
 def test_remoteness_of_a_cone_whose_apex_lies_on_a_wall_contains_zero(compiled):
     """Input: the sensor box {(2, 4)} x heading {-pi/2} (the point configuration above), half-aperture
     0.2, the square room. Expected: an interval holding 0, eq. (5)'s remoteness (the apex (2, 4) is
     a point of the top wall, decided in rationals). Seen: [3.99999999999999, 4.00000000000001] (the
-    bottom wall), in the numpy reference and the kernel alike, and point_remoteness says 4."""
+    bottom wall), in the numpy reference and the kernel alike, and point_remoteness says 4.
+    Fixed: Table B.1 flags a cone whose apex may lie on a segment, and the interval is lowered
+    to 0 there (point_remoteness takes the apex as a candidate at 0)."""
     assert sonar_on_a_segment(ON_THE_WALL)
     point = IntervalArray.point(np.array([2.0])), IntervalArray.point(np.array([4.0]))
     heading = IntervalArray.point(np.array([-math.pi / 2]))
@@ -70,11 +71,12 @@ def test_remoteness_of_a_cone_whose_apex_lies_on_a_wall_contains_zero(compiled):
     assert point_remoteness(2.0, 4.0, u1, u2, SQUARE) == 0.0
 
 
-@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
 def test_an_inner_box_of_dat_holds_no_configuration_with_the_apex_on_a_wall():
     """Input: [d] = 4 m +- 2 % for the sonar, the box [1.9, 2.1] x [3.499, 3.5] x [0, 0.001]. It holds
     (2, 3.5, 0), whose remoteness is 0 (apex on the top wall, decided in rationals), not in
-    [3.92, 4.08]. Expected: dat not 1 on the box. Seen: dat = 1 (the box would be stored inner)."""
+    [3.92, 4.08]. Expected: dat not 1 on the box. Seen: dat = 1 (the box would be stored inner).
+    Fixed: with [d]'s lower end above 0 (so r = 0 fails [d]), a box where the apex may be on a
+    segment gets an upper end of +inf (dat is then never 1 there, and its 0 stays exact)."""
     ranges = RangeData(np.array([4.0]), np.array([0.02]))
     lo, hi = np.array([[1.9, 3.499, 0.0]]), np.array([[2.1, 3.5, 0.001]])
     assert np.all((lo[0] <= ON_THE_WALL) & (hi[0] >= ON_THE_WALL)) and sonar_on_a_segment(ON_THE_WALL)
@@ -82,7 +84,6 @@ def test_an_inner_box_of_dat_holds_no_configuration_with_the_apex_on_a_wall():
     assert DataAssociation(SQUARE, LEFT_SONAR, ranges)(lo, hi)[0, 0] != b.TRUE
 
 
-@pytest.mark.xfail(strict=True, reason="review 8 finding 1: apex on a segment")
 def test_sivia_keeps_a_configuration_whose_sonar_touches_a_wall():
     """Input: d = 0 (so [d] = [0, 0]), the test in_room & all_of(strengthen(dat, leg_in)) over
     [0, 4]^2 x [0, 2 pi], eps = 0.05. The truth (2, 3.5, 0) is in the room (in_room: its centre is
@@ -96,3 +97,27 @@ def test_sivia_keeps_a_configuration_whose_sonar_touches_a_wall():
     paving = pave(np.array([0.0, 0.0, 0.0]), np.array([4.0, 4.0, math.nextafter(2 * math.pi, 7.0)]), test, 0.05)
     assert not paving.is_empty
     assert paving.contains(ON_THE_WALL)
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+def test_the_kernel_takes_the_apex_as_the_reference_does():
+    """The fix's floor rule (room._apex_at_zero) in kernels.remoteness_within: on sensor boxes on,
+    across and near the walls (widths 0 to 0.1 m, every heading) with floors below, at and above 0,
+    the kernel returns the reference's floats, bit for bit, and both kinds of apex answer occur."""
+    rng = np.random.default_rng(8)
+    n = 4000
+    j = rng.integers(0, SQUARE.size, n)
+    t = rng.choice([0.0, 0.5, 1.0, 0.25], n)
+    sx = SQUARE.ax[j] + t * (SQUARE.bx[j] - SQUARE.ax[j])
+    sy = SQUARE.ay[j] + t * (SQUARE.by[j] - SQUARE.ay[j])
+    w = rng.choice([0.0, 1e-12, 1e-3, 0.1], (n, 2)) * rng.uniform(0, 1, (n, 2))
+    box_x, box_y = IntervalArray(sx - w[:, 0], sx + w[:, 0]), IntervalArray(sy - w[:, 1], sy + w[:, 1])
+    h = rng.uniform(0, 2 * math.pi, n)
+    heading = IntervalArray(h, h + rng.choice([0.0, 1e-9, 0.3], n))
+    floor = rng.choice([-1e-300, 0.0, 0.5, 3.9, 10.0], n)
+    within = np.full(n, 12.0)
+    args = (box_x, box_y, heading, np.full(n, 0.2), SQUARE)
+    got = remoteness_boxes(*args, within=within, floor=floor, compiled=True)
+    want = remoteness_boxes(*args, within=within, floor=floor, compiled=False)
+    assert np.array_equal(got.lo, want.lo) and np.array_equal(got.hi, want.hi)
+    assert np.count_nonzero(want.lo == 0.0) > 100 and np.count_nonzero(np.isinf(want.hi) & (floor > 0)) > 100

@@ -128,7 +128,7 @@ def _divide_nonneg(nlo, nhi, dlo, dhi):
 @_jit
 def _segment_remoteness(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, u2yl, u2yh,
                         ax, ay, bx, by, abxl, abxh, abyl, abyh, nl, nh, exact):  # fmt: skip
-    """room._segment_remoteness for one (cone, segment) pair."""
+    """room._segment_remoteness for one (cone, segment) pair: (lo, hi, the apex may be on the segment)."""
     saxl, saxh = _down(ax - sxh), _up(ax - sxl)
     sayl, sayh = _down(ay - syh), _up(ay - syl)
     sbxl, sbxh = _down(bx - sxh), _up(bx - sxl)
@@ -137,13 +137,14 @@ def _segment_remoteness(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, 
     q = _times(sayl, sayh, abxl, abxh, exact)
     detl, deth = _sub(p[0], p[1], q[0], q[1])
     if deth < 0:  # the sensor is surely behind the segment: chi(0, ...) = +inf, as the reference ends with
-        return np.inf, np.inf
+        return np.inf, np.inf, False
     d = _add(*_times(saxl, saxh, abxl, abxh, exact), *_times(sayl, sayh, abyl, abyh, exact))
     e = _add(*_times(sbxl, sbxh, abxl, abxh, exact), *_times(sbyl, sbyh, abyl, abyh, exact))
     f = _add(*_times(u1xl, u1xh, abxl, abxh, exact), *_times(u1yl, u1yh, abyl, abyh, exact))
     g = _add(*_times(u2xl, u2xh, abxl, abxh, exact), *_times(u2yl, u2yh, abyl, abyh, exact))
-    t_h = _and(_and(_nonpositive(d[0], d[1]), _positive(e[0], e[1])),
-               _and(_nonpositive(f[0], f[1]), _positive(g[0], g[1])))  # fmt: skip
+    between = _and(_nonpositive(d[0], d[1]), _positive(e[0], e[1]))
+    t_h = _and(between, _and(_nonpositive(f[0], f[1]), _positive(g[0], g[1])))
+    apex = detl <= 0 and between != _FALSE
     r_lo, r_hi = np.inf, np.inf  # chi(0, ...) of every candidate below: nothing to compute
     if t_h != _FALSE:
         dl = _divide_nonneg(max(detl, 0.0), max(deth, 0.0), nl, nh)
@@ -175,28 +176,36 @@ def _segment_remoteness(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, 
         den = _abs(*_sub(*_times(u2yl, u2yh, abxl, abxh, exact), *_times(u2xl, u2xh, abyl, abyh, exact)))
         c = _chi_inf(t_u, *_divide_nonneg(numl, numh, den[0], den[1]))
         r_lo, r_hi = min(r_lo, c[0]), min(r_hi, c[1])
-    return _chi_inf(_positive(detl, deth), r_lo, r_hi)
+    lo, hi = _chi_inf(_positive(detl, deth), r_lo, r_hi)
+    return lo, hi, apex
 
 
 @_jit
-def remoteness_within(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, u2yl, u2yh, within,
+def remoteness_within(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, u2yl, u2yh, within, floor,
                       ax, ay, bx, by, abxl, abxh, abyl, abyh, nl, nh, exact):  # fmt: skip
-    """room.remoteness_boxes with ``within``: per sensor box, the min over the near segments."""
+    """room.remoteness_boxes with ``within`` (and ``floor``, -inf for none): per sensor box, the min over
+    the near segments, then room._apex_at_zero."""
     n, m = len(sxl), len(ax)
     out_lo, out_hi = np.full(n, np.inf), np.full(n, np.inf)
     for i in range(n):
         reach = within[i] * (1 + 1e-9) + 1e-9
         reach2 = reach * reach
+        apex = False
         for j in range(m):
             gx = max(0.0, max(min(ax[j], bx[j]) - sxh[i], sxl[i] - max(ax[j], bx[j])))
             gy = max(0.0, max(min(ay[j], by[j]) - syh[i], syl[i] - max(ay[j], by[j])))
             if not gx * gx + gy * gy <= reach2:
                 continue
-            lo, hi = _segment_remoteness(sxl[i], sxh[i], syl[i], syh[i], u1xl[i], u1xh[i], u1yl[i], u1yh[i],
+            lo, hi, on = _segment_remoteness(sxl[i], sxh[i], syl[i], syh[i], u1xl[i], u1xh[i], u1yl[i], u1yh[i],
                                          u2xl[i], u2xh[i], u2yl[i], u2yh[i], ax[j], ay[j], bx[j], by[j],
                                          abxl[j], abxh[j], abyl[j], abyh[j], nl[j], nh[j], exact)  # fmt: skip
             out_lo[i] = min(out_lo[i], lo)
             out_hi[i] = min(out_hi[i], hi)
+            apex = apex or on
+        if apex and floor[i] <= 0:
+            out_lo[i] = min(out_lo[i], 0.0)
+        if apex and floor[i] > 0 and out_hi[i] >= floor[i]:
+            out_hi[i] = np.inf
     return out_lo, out_hi
 
 

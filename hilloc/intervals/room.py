@@ -124,7 +124,8 @@ def _det(ux, uy, vx, vy):
 
 
 def point_remoteness(sx, sy, u1, u2, room: RoomMap, lib=math):
-    """Table A.1 for every segment, then eq. (10): the remoteness of the map from one cone.
+    """Table A.1 for every segment (and the apex on the segment, which eq. (5) puts at 0, Table A.1
+    not), then eq. (10): the remoteness of the map from one cone.
 
     Works with floats (``lib=math``) or high-precision numbers (``lib=mpmath``).
     """
@@ -139,9 +140,11 @@ def point_remoteness(sx, sy, u1, u2, room: RoomMap, lib=math):
             continue
         sax, say, sbx, sby = ax - sx, ay - sy, bx - sx, by - sy
         candidates = []
-        if (abx * sax + aby * say <= 0 and abx * sbx + aby * sby >= 0
-                and abx * u1[0] + aby * u1[1] <= 0 and abx * u2[0] + aby * u2[1] >= 0):  # fmt: skip
+        between = abx * sax + aby * say <= 0 and abx * sbx + aby * sby >= 0
+        if between and abx * u1[0] + aby * u1[1] <= 0 and abx * u2[0] + aby * u2[1] >= 0:
             candidates.append(det_ab_as / lib.sqrt(abx * abx + aby * aby))
+        if between and det_ab_as == 0:  # the apex on [a, b] is in the cone: eq. (5) gives 0
+            candidates.append(det_ab_as)
         for vx, vy in ((sax, say), (sbx, sby)):
             if _det(*u1, vx, vy) >= 0 and _det(*u2, vx, vy) <= 0:
                 candidates.append(lib.sqrt(vx * vx + vy * vy))
@@ -182,7 +185,7 @@ def _offset_points(lo: np.ndarray, hi: np.ndarray, rows: np.ndarray, radius: np.
 
 
 def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArray, half_aperture: np.ndarray,
-                     room: RoomMap, within: np.ndarray | None = None,
+                     room: RoomMap, within: np.ndarray | None = None, floor: np.ndarray | None = None,
                      compiled: bool = kernels.AVAILABLE) -> IntervalArray:  # fmt: skip
     """Table B.1 with Kearfott's chi, min over the map (eq. 10), for P sensor boxes (arrays (P,)).
 
@@ -193,6 +196,14 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
     are skipped (they can only raise r_i above ``within``). The result then still contains r_i
     wherever r_i <= within, and lies above ``within`` wherever it misses r_i: exactly what
     dat_i needs with within = the upper bound of [d_i], for the same decisions at less work.
+
+    A cone whose apex may lie on a segment (det(ab, as) = 0 and s in [a, b]) has remoteness 0
+    there (eq. 5: s is a point of [a, b] in the cone), which Table B.1's tests miss. Without
+    ``floor`` (or where floor <= 0) the lower end is then lowered to 0. With ``floor`` (P,) > 0
+    (dat_i's lower bound of [d_i], which r_i = 0 misses), the upper end is raised to +inf instead,
+    unless it is below ``floor`` already: the result contains r_i at every point but those apices,
+    and where it misses them it is not inside [floor, .] (so dat_i is not 1) and dat_i's 0 stays
+    exact (those apices fail [d_i] anyway).
     ``compiled``: with ``within``, run ``kernels.remoteness_within`` (the same floats, faster).
     """
     u1a = heading - half_aperture
@@ -201,13 +212,14 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
     if within is not None and compiled:
         shape = np.shape(sx.lo)
         ends = [_kernel_array(e, shape) for c in cones for e in (c.lo, c.hi)]
-        lo, hi = kernels.remoteness_within(*ends, _kernel_array(within, shape), *room.kernel_segments)
+        floors = _kernel_array(-np.inf if floor is None else floor, shape)
+        lo, hi = kernels.remoteness_within(*ends, _kernel_array(within, shape), floors, *room.kernel_segments)
         return IntervalArray(lo, hi)
     seg = (room.ax, room.ay, room.bx, room.by, _row(room.ab_x), _row(room.ab_y), _row(room.ab_norm))
     if within is None:
         col = (slice(None), None)
-        r_lo, r_hi = _segment_remoteness(*(c[col] for c in cones), *(_row_broadcast(v) for v in seg))
-        return IntervalArray(r_lo.min(axis=1), r_hi.min(axis=1))
+        r_lo, r_hi, apex = _segment_remoteness(*(c[col] for c in cones), *(_row_broadcast(v) for v in seg))
+        return _apex_at_zero(r_lo.min(axis=1), r_hi.min(axis=1), apex.any(axis=1), floor)
     xmin, xmax = np.minimum(room.ax, room.bx), np.maximum(room.ax, room.bx)
     ymin, ymax = np.minimum(room.ay, room.by), np.maximum(room.ay, room.by)
     gap_x = np.maximum(0.0, np.maximum(xmin[None, :] - sx.hi[:, None], sx.lo[:, None] - xmax[None, :]))
@@ -216,12 +228,22 @@ def remoteness_boxes(sx: IntervalArray, sy: IntervalArray, heading: IntervalArra
     near = gap_x * gap_x + gap_y * gap_y <= (within[:, None] * (1 + 1e-9) + 1e-9) ** 2
     pair, segment = np.nonzero(near)
     out_lo, out_hi = np.full(len(sx.lo), np.inf), np.full(len(sx.lo), np.inf)
+    out_apex = np.zeros(len(sx.lo), dtype=bool)
     if len(pair):
-        r_lo, r_hi = _segment_remoteness(*(c[pair] for c in cones), *(_take(v, segment) for v in seg))
+        r_lo, r_hi, apex = _segment_remoteness(*(c[pair] for c in cones), *(_take(v, segment) for v in seg))
         starts = np.flatnonzero(np.r_[True, pair[1:] != pair[:-1]])
         out_lo[pair[starts]] = np.minimum.reduceat(r_lo, starts)
         out_hi[pair[starts]] = np.minimum.reduceat(r_hi, starts)
-    return IntervalArray(out_lo, out_hi)
+        out_apex[pair[starts]] = np.logical_or.reduceat(apex, starts)
+    return _apex_at_zero(out_lo, out_hi, out_apex, floor)
+
+
+def _apex_at_zero(lo: np.ndarray, hi: np.ndarray, apex: np.ndarray, floor: np.ndarray | None) -> IntervalArray:
+    """The remoteness 0 of a cone whose apex may lie on a segment, ``floor`` as in remoteness_boxes."""
+    floor = np.full(len(lo), -np.inf) if floor is None else np.broadcast_to(floor, np.shape(lo))
+    lo = np.where(apex & (floor <= 0), np.minimum(lo, 0.0), lo)
+    hi = np.where(apex & (floor > 0) & (hi >= floor), np.inf, hi)
+    return IntervalArray(lo, hi)
 
 
 def _kernel_array(a, shape: tuple[int, ...]) -> np.ndarray:
@@ -248,15 +270,17 @@ def _take(v, index: np.ndarray):
 
 
 def _segment_remoteness(sx, sy, u1x, u1y, u2x, u2y, ax, ay, bx, by, abx, aby, ab_norm):
-    """Table B.1 for each (cone, segment) of broadcast arrays; returns (lo, hi) of r_ij."""
+    """Table B.1 for each (cone, segment) of broadcast arrays; returns (lo, hi) of r_ij and whether
+    the cone's apex may lie on the segment (det(ab, as) = 0, s in [a, b]: r_ij = 0 there, which the
+    interval does not hold)."""
     sax, say = IntervalArray.point(ax) - sx, IntervalArray.point(ay) - sy
     sbx, sby = IntervalArray.point(bx) - sx, IntervalArray.point(by) - sy
     det_ab_as = _times(sax, aby) - _times(say, abx)  # det(ab, as) = -det(ab, sa)
     # r_h: the foot of the perpendicular, eq. (6) and (A.1).
-    t_h = b.logical_and(
-        b.logical_and(_dot(abx, aby, sax, say).nonpositive(), _dot(abx, aby, sbx, sby).positive()),
-        b.logical_and(_dot(abx, aby, u1x, u1y).nonpositive(), _dot(abx, aby, u2x, u2y).positive()),
-    )
+    between = b.logical_and(_dot(abx, aby, sax, say).nonpositive(), _dot(abx, aby, sbx, sby).positive())
+    t_h = b.logical_and(between, b.logical_and(_dot(abx, aby, u1x, u1y).nonpositive(),
+                                               _dot(abx, aby, u2x, u2y).positive()))  # fmt: skip
+    apex = (det_ab_as.lo <= 0) & (det_ab_as.hi >= 0) & (between != b.FALSE)
     d_line = _divide_nonneg(IntervalArray(np.maximum(det_ab_as.lo, 0.0), np.maximum(det_ab_as.hi, 0.0)), ab_norm)
     r_lo, r_hi = _chi_inf(t_h, d_line)
     # The four cone-edge / segment-end determinants serve eq. (7) and (8) both.
@@ -274,7 +298,7 @@ def _segment_remoteness(sx, sy, u1x, u1y, u2x, u2y, ax, ay, bx, by, abx, aby, ab
         den = (_times(uy, abx) - _times(ux, aby)).abs()
         lo_u, hi_u = _chi_inf(t_u, _divide_nonneg(num, den))
         r_lo, r_hi = np.minimum(r_lo, lo_u), np.minimum(r_hi, hi_u)
-    return _chi_inf(det_ab_as.positive(), IntervalArray(r_lo, r_hi))
+    return (*_chi_inf(det_ab_as.positive(), IntervalArray(r_lo, r_hi)), apex)
 
 
 def _chi_inf(t: np.ndarray, y: IntervalArray) -> tuple[np.ndarray, np.ndarray]:
@@ -397,7 +421,7 @@ class DataAssociation(Leaf):
         sx, sy = _offset_points(lo, hi, rows, self.radius[cols], self.angle[cols])
         heading = IntervalArray(lo[rows, THETA], hi[rows, THETA]) + self.ring.heading[cols]
         d_lo, d_hi = self.lower[cols], self.upper[cols]
-        r = remoteness_boxes(sx, sy, heading, self.ring.half_aperture[cols], self.room, within=d_hi)
+        r = remoteness_boxes(sx, sy, heading, self.ring.half_aperture[cols], self.room, within=d_hi, floor=d_lo)
         return b.from_bounds((r.lo >= d_lo) & (r.hi <= d_hi), (r.hi >= d_lo) & (r.lo <= d_hi))
 
 
