@@ -121,3 +121,21 @@ def test_the_kernel_takes_the_apex_as_the_reference_does():
     want = remoteness_boxes(*args, within=within, floor=floor, compiled=False)
     assert np.array_equal(got.lo, want.lo) and np.array_equal(got.hi, want.hi)
     assert np.count_nonzero(want.lo == 0.0) > 100 and np.count_nonzero(np.isinf(want.hi) & (floor > 0)) > 100
+
+
+# ----- a map loop that crosses itself: part of the drawn room is "outside" for in_room (eq. 11-12) -------
+@pytest.mark.xfail(strict=True, reason="review 8 finding 2: self-intersecting map loop accepted")
+def test_a_walls_loop_that_crosses_itself_is_refused():
+    """Input: walls [[0, 0], [6, 0], [0, 4], [2, 4]] (counter-clockwise by signed area, 8 m^2, so
+    accepted), whose edges 1 and 3 cross at (1.5, 3) (decided in rationals below). The winding
+    number is -1 in the lobe (1.5, 3), (0, 4), (2, 4), so in_room says 0 for a robot standing there,
+    e.g. at (1, 3.5), and every pose of it is discarded. Expected: a MapError naming the file,
+    map.walls and the two edges. Seen: the map loads."""
+    from hilloc.intervals.onboard import MapError, load_room_map
+
+    p = [(Fraction(x), Fraction(y)) for x, y in ((0, 0), (6, 0), (0, 4), (2, 4))]
+    t = Fraction(3, 4)  # edge 1 at t and edge 3 at 1/4 meet at (3/2, 3)
+    assert p[1][0] + t * (p[2][0] - p[1][0]) == Fraction(3, 2) == p[3][0] + (p[0][0] - p[3][0]) / 4
+    assert p[1][1] + t * (p[2][1] - p[1][1]) == 3 == p[3][1] + (p[0][1] - p[3][1]) / 4
+    with pytest.raises(MapError, match=r"room.toml: map.walls: edges 1 and 3 cross"):
+        load_room_map("[map]\nwalls = [[0, 0], [6, 0], [0, 4], [2, 4]]\n", "room.toml")
