@@ -6,6 +6,7 @@ exact: ``fractions.Fraction`` on the float inputs; no float tolerance is used ne
 
 import math
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -123,14 +124,17 @@ def test_the_kernel_takes_the_apex_as_the_reference_does():
     assert np.count_nonzero(want.lo == 0.0) > 100 and np.count_nonzero(np.isinf(want.hi) & (floor > 0)) > 100
 
 
+MAP_TEXT = (Path(__file__).resolve().parents[1] / "hardware" / "lab-room.toml").read_text()
+
+
 # ----- a map loop that crosses itself: part of the drawn room is "outside" for in_room (eq. 11-12) -------
-@pytest.mark.xfail(strict=True, reason="review 8 finding 2: self-intersecting map loop accepted")
 def test_a_walls_loop_that_crosses_itself_is_refused():
     """Input: walls [[0, 0], [6, 0], [0, 4], [2, 4]] (counter-clockwise by signed area, 8 m^2, so
     accepted), whose edges 1 and 3 cross at (1.5, 3) (decided in rationals below). The winding
     number is -1 in the lobe (1.5, 3), (0, 4), (2, 4), so in_room says 0 for a robot standing there,
     e.g. at (1, 3.5), and every pose of it is discarded. Expected: a MapError naming the file,
-    map.walls and the two edges. Seen: the map loads."""
+    map.walls and the two edges. Seen: the map loads. Fixed: load_room_map refuses a loop whose
+    edges meet other than at their shared vertex (exact, in rationals)."""
     from hilloc.intervals.onboard import MapError, load_room_map
 
     p = [(Fraction(x), Fraction(y)) for x, y in ((0, 0), (6, 0), (0, 4), (2, 4))]
@@ -139,3 +143,9 @@ def test_a_walls_loop_that_crosses_itself_is_refused():
     assert p[1][1] + t * (p[2][1] - p[1][1]) == 3 == p[3][1] + (p[0][1] - p[3][1]) / 4
     with pytest.raises(MapError, match=r"room.toml: map.walls: edges 1 and 3 cross"):
         load_room_map("[map]\nwalls = [[0, 0], [6, 0], [0, 4], [2, 4]]\n", "room.toml")
+    with pytest.raises(MapError, match=r"room.toml: map.obstacles\[0\]: edges 0 and 1 fold back"):
+        load_room_map("[map]\nwalls = [[0, 0], [6, 0], [6, 4], [0, 4]]\n"
+                      "obstacles = [[[1, 1], [1, 2], [1, 1.5], [2, 1]]]\n", "room.toml")  # fmt: skip
+    with pytest.raises(MapError, match=r"room.toml: map.walls: edges 0 and 2 cross"):  # vertex 3 on edge 0
+        load_room_map("[map]\nwalls = [[0, 0], [4, 0], [4, 4], [2, 0], [0, 4]]\n", "room.toml")
+    assert load_room_map(MAP_TEXT, "lab-room.toml").room.size == 8  # the lab's map is simple

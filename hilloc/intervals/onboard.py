@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -60,11 +61,13 @@ def load_room_map(text: str, source: str) -> RoomFile:
     if unknown:
         raise MapError(f"{source}: map.{sorted(unknown)[0]}: unknown key; expected one of {sorted(_MAP_KEYS)}")
     walls = _loop(m.get("walls"), f"{source}: map.walls")
+    _check_simple(walls, f"{source}: map.walls")
     if _signed_area(walls) <= 0:
         raise MapError(f"{source}: map.walls: expected a counter-clockwise polygon, got a clockwise one")
     obstacles = []
     for k, loop in enumerate(m.get("obstacles", [])):
         pts = _loop(loop, f"{source}: map.obstacles[{k}]")
+        _check_simple(pts, f"{source}: map.obstacles[{k}]")
         if _signed_area(pts) >= 0:
             raise MapError(f"{source}: map.obstacles[{k}]: expected a clockwise polygon (faces outward)")
         obstacles.append(pts)
@@ -82,6 +85,40 @@ def _loop(value, where: str) -> list[tuple[float, float]]:
             raise MapError(f"{where}[{i}]: expected finite coordinates, got {p!r}")
         pts.append((float(p[0]), float(p[1])))
     return pts
+
+
+def _check_simple(pts: list[tuple[float, float]], where: str) -> None:
+    """A loop must not cross or touch itself (decided in rationals): in a loop that does, the winding
+    number of eq. (11)-(12) is -1 or 2 in parts of the drawn room, which in_room then calls outside."""
+    q = [(Fraction(x), Fraction(y)) for x, y in pts]
+    n = len(q)
+    for i in range(n):
+        a, b_ = q[i], q[(i + 1) % n]
+        c = q[(i + 2) % n]
+        if _orient(a, b_, c) == 0 and (b_[0] - a[0]) * (c[0] - b_[0]) + (b_[1] - a[1]) * (c[1] - b_[1]) < 0:
+            raise MapError(f"{where}: edges {i} and {(i + 1) % n} fold back on each other")
+        for j in range(i + 2, n):
+            if (j + 1) % n == i:
+                continue  # adjacent: they share vertex i
+            if _segments_meet(a, b_, q[j], q[(j + 1) % n]):
+                raise MapError(f"{where}: edges {i} and {j} cross (a map loop must be simple)")
+
+
+def _orient(a, b_, c) -> Fraction:
+    return (b_[0] - a[0]) * (c[1] - a[1]) - (b_[1] - a[1]) * (c[0] - a[0])
+
+
+def _segments_meet(p, q, r, s) -> bool:
+    """Whether the closed segments [p, q] and [r, s] have a point in common (exact)."""
+    o1, o2, o3, o4 = _orient(p, q, r), _orient(p, q, s), _orient(r, s, p), _orient(r, s, q)
+    if o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+
+    def on(a, b_, c) -> bool:  # c on [a, b] given orient(a, b, c) == 0
+        return min(a[0], b_[0]) <= c[0] <= max(a[0], b_[0]) and min(a[1], b_[1]) <= c[1] <= max(a[1], b_[1])
+
+    return ((o1 == 0 and on(p, q, r)) or (o2 == 0 and on(p, q, s)) or (o3 == 0 and on(r, s, p))
+            or (o4 == 0 and on(r, s, q)))  # fmt: skip
 
 
 def _signed_area(pts: list[tuple[float, float]]) -> float:
