@@ -197,8 +197,8 @@ def remoteness_within(sxl, sxh, syl, syh, u1xl, u1xh, u1yl, u1yh, u2xl, u2xh, u2
             if not gx * gx + gy * gy <= reach2:
                 continue
             lo, hi, on = _segment_remoteness(sxl[i], sxh[i], syl[i], syh[i], u1xl[i], u1xh[i], u1yl[i], u1yh[i],
-                                         u2xl[i], u2xh[i], u2yl[i], u2yh[i], ax[j], ay[j], bx[j], by[j],
-                                         abxl[j], abxh[j], abyl[j], abyh[j], nl[j], nh[j], exact)  # fmt: skip
+                                             u2xl[i], u2xh[i], u2yl[i], u2yh[i], ax[j], ay[j], bx[j], by[j],
+                                             abxl[j], abxh[j], abyl[j], abyh[j], nl[j], nh[j], exact)  # fmt: skip
             out_lo[i] = min(out_lo[i], lo)
             out_hi[i] = min(out_hi[i], hi)
             apex = apex or on
