@@ -149,3 +149,25 @@ def test_a_walls_loop_that_crosses_itself_is_refused():
     with pytest.raises(MapError, match=r"room.toml: map.walls: edges 0 and 2 cross"):  # vertex 3 on edge 0
         load_room_map("[map]\nwalls = [[0, 0], [4, 0], [4, 4], [2, 0], [0, 4]]\n", "room.toml")
     assert load_room_map(MAP_TEXT, "lab-room.toml").room.size == 8  # the lab's map is simple
+
+
+# ----- direction_range of a flat box across the seam's far side: the opposite half-plane -------------
+@pytest.mark.xfail(strict=True, reason="review 8 finding 3: direction_range wraps the wrong way")
+def test_the_direction_range_of_a_flat_box_holds_every_direction_of_it():
+    """Input: the box [-4, 1] x [-1e-16, -1e-17] (it holds no origin: y < 0), whose point (0, -5e-17)
+    has direction -pi/2 exactly (x = 0, y < 0). Its directions are those of the lower half-plane
+    near -pi and 0; measured from the centre's direction (-pi, rounded to -pi_f), the corner (1, -1e-17)
+    is at pi_f - 1e-17 and pi_f + that rounds to 2 pi_f, which remainder() wraps to 0: the corner is
+    put at -pi. Expected: a range holding -pi/2 (mod 2 pi). Seen: [-2 pi - 1e-12, -pi + 1e-12], the
+    upper half-plane. (The landmark contractor narrows x before it asks, and global_init's boxes are
+    wider than 1e-9, so neither meets a box this flat; the helper's contract is what fails.)"""
+    from hilloc.intervals.landmarks import direction_range
+
+    lo, hi, known = direction_range(IntervalArray(np.array([-4.0]), np.array([1.0])),
+                                    IntervalArray(np.array([-1e-16]), np.array([-1e-17])))  # fmt: skip
+    assert known[0]
+    # -pi/2 + 2 pi k = c pi with c = 2k - 1/2, pi strictly between two adjacent floats: decided exactly
+    pi_lo, pi_hi = Fraction(math.pi), Fraction(math.nextafter(math.pi, 4.0))
+    lo_q, hi_q = Fraction(float(lo[0])), Fraction(float(hi[0]))
+    coefficients = [Fraction(4 * k - 1, 2) for k in range(-2, 3)]
+    assert any(lo_q <= min(c * pi_lo, c * pi_hi) and max(c * pi_lo, c * pi_hi) <= hi_q for c in coefficients)
