@@ -152,7 +152,6 @@ def test_a_walls_loop_that_crosses_itself_is_refused():
 
 
 # ----- direction_range of a flat box across the seam's far side: the opposite half-plane -------------
-@pytest.mark.xfail(strict=True, reason="review 8 finding 3: direction_range wraps the wrong way")
 def test_the_direction_range_of_a_flat_box_holds_every_direction_of_it():
     """Input: the box [-4, 1] x [-1e-16, -1e-17] (it holds no origin: y < 0), whose point (0, -5e-17)
     has direction -pi/2 exactly (x = 0, y < 0). Its directions are those of the lower half-plane
@@ -160,7 +159,9 @@ def test_the_direction_range_of_a_flat_box_holds_every_direction_of_it():
     is at pi_f - 1e-17 and pi_f + that rounds to 2 pi_f, which remainder() wraps to 0: the corner is
     put at -pi. Expected: a range holding -pi/2 (mod 2 pi). Seen: [-2 pi - 1e-12, -pi + 1e-12], the
     upper half-plane. (The landmark contractor narrows x before it asks, and global_init's boxes are
-    wider than 1e-9, so neither meets a box this flat; the helper's contract is what fails.)"""
+    wider than 1e-9, so neither meets a box this flat; the helper's contract is what fails.)
+    Fixed: no reference direction; a box meeting the negative x-axis takes the directions of -v plus
+    pi (continuous there), decided by exact comparisons."""
     from hilloc.intervals.landmarks import direction_range
 
     lo, hi, known = direction_range(IntervalArray(np.array([-4.0]), np.array([1.0])),

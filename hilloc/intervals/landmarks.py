@@ -88,16 +88,17 @@ def direction_range(x: IntervalArray, y: IntervalArray) -> tuple[np.ndarray, np.
     """Angles of the vectors of box [x] x [y]: (lo, hi, known) with hi - lo < pi where known.
 
     Unknown (the whole circle) when the box holds the origin. Otherwise the extreme directions are
-    at corners; they are measured from the centre's direction so the +-pi seam does not matter.
+    at corners. atan2 jumps on the negative x-axis; a box that meets it (and not the origin) does
+    not meet the positive one, so there the directions are those of -v plus pi, which are
+    continuous on the box (decided by exact comparisons, so no rounding can put a corner on the
+    wrong side of the jump).
     """
     holds_origin = (x.lo <= 0) & (x.hi >= 0) & (y.lo <= 0) & (y.hi >= 0)
-    ref = np.arctan2(0.5 * (y.lo + y.hi), 0.5 * (x.lo + x.hi))
-    offsets = []
-    for cx in (x.lo, x.hi):
-        for cy in (y.lo, y.hi):
-            offsets.append(np.remainder(np.arctan2(cy, cx) - ref + math.pi, TWO_PI) - math.pi)
-    offsets = np.stack(offsets)
-    return ref + offsets.min(axis=0) - ANGLE_SLACK, ref + offsets.max(axis=0) + ANGLE_SLACK, ~holds_origin
+    across = (x.lo < 0) & (y.lo <= 0) & (y.hi >= 0)
+    flip = np.where(across, -1.0, 1.0)
+    angles = np.stack([np.arctan2(flip * cy, flip * cx) for cx in (x.lo, x.hi) for cy in (y.lo, y.hi)])
+    turn = np.where(across, math.pi, 0.0)
+    return turn + angles.min(axis=0) - ANGLE_SLACK, turn + angles.max(axis=0) + ANGLE_SLACK, ~holds_origin
 
 
 def intersect_periodic(lo: np.ndarray, hi: np.ndarray, a: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
