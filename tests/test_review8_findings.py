@@ -172,3 +172,87 @@ def test_the_direction_range_of_a_flat_box_holds_every_direction_of_it():
     lo_q, hi_q = Fraction(float(lo[0])), Fraction(float(hi[0]))
     coefficients = [Fraction(4 * k - 1, 2) for k in range(-2, 3)]
     assert any(lo_q <= min(c * pi_lo, c * pi_hi) and max(c * pi_lo, c * pi_hi) <= hi_q for c in coefficients)
+
+
+# ----- the regression sweep: cones on, along and at the ends of walls, against eq. (5) itself ---------
+def eq5_remoteness(sx, sy, heading, gamma, room):
+    """Eq. (5) and (10) in mpmath, independently of Table A.1: for each segment with s on its
+    reflecting side, the nearest point of [a, b] clipped to the cone's two half-planes (eq. 4)."""
+    import mpmath
+
+    u1 = (mpmath.cos(heading - gamma), mpmath.sin(heading - gamma))
+    u2 = (mpmath.cos(heading + gamma), mpmath.sin(heading + gamma))
+    best = mpmath.inf
+    for ax, ay, bx, by in zip(room.ax, room.ay, room.bx, room.by, strict=True):
+        ax, ay, bx, by = (mpmath.mpf(float(v)) for v in (ax, ay, bx, by))
+        abx, aby = bx - ax, by - ay
+        if abx * (sy - ay) - aby * (sx - ax) < 0:
+            continue
+        t0, t1 = mpmath.mpf(0), mpmath.mpf(1)
+        feasible = True
+        for sign, u in ((1, u1), (-1, u2)):  # sign * det(u, a + t ab - s) >= 0
+            c0, c1 = sign * (u[0] * (ay - sy) - u[1] * (ax - sx)), sign * (u[0] * aby - u[1] * abx)
+            if c1 > 0:
+                t0 = max(t0, -c0 / c1)
+            elif c1 < 0:
+                t1 = min(t1, -c0 / c1)
+            elif c0 < 0:
+                feasible = False
+        if not feasible or t0 > t1:
+            continue
+        t = min(max(((sx - ax) * abx + (sy - ay) * aby) / (abx * abx + aby * aby), t0), t1)
+        best = min(best, mpmath.hypot(ax + t * abx - sx, ay + t * aby - sy))
+    return best
+
+
+@pytest.mark.parametrize("room_name", ["square", "inexact"])
+def test_the_remoteness_interval_holds_eq_5_on_cones_at_the_walls(room_name):
+    """40 cones per room with their apex on a wall, at a vertex, or 1e-15 / 1e-300 m from one, edges
+    along a wall or through a vertex, headings near 0, pi and 2 pi k, boxes of widths 0 to 0.05:
+    at every corner of each box, eq. (5)'s remoteness (400 digits, as an apex 1e-300 m off a wall
+    needs: the cone's clip of [a, b] is decided by terms 1e-300 times the others; a relative margin of
+    1e-50 around the interval's ends would be 'undecided' and fail) lies in the interval, numpy and kernel,
+    with and without the far-segment cut (whose interval then lies above ``within``)."""
+    import itertools
+
+    import mpmath
+
+    room = SQUARE if room_name == "square" else RoomMap.from_loops(
+        [[(-3.1, -2.7), (2.9, -2.3), (3.3, 1.9), (-2.7, 2.1)], [(0.1, 0.3), (0.1, 0.7), (0.7, 0.7), (0.7, 0.3)]])
+    rng = np.random.default_rng(88)
+    cones = []
+    for _ in range(40):
+        j = rng.integers(room.size)
+        ax, ay, bx, by = room.ax[j], room.ay[j], room.bx[j], room.by[j]
+        t = rng.choice([0.0, 1.0, 0.5, rng.uniform()])
+        length = math.hypot(bx - ax, by - ay)
+        off = rng.choice([0.0, 0.0, 1e-300, -1e-300, 1e-15, -1e-15, 0.3]) / length
+        sx, sy = ax + t * (bx - ax) - (by - ay) * off, ay + t * (by - ay) + (bx - ax) * off
+        along = math.atan2(by - ay, bx - ax)
+        k = rng.integers(room.size)
+        vertex = math.atan2(room.ay[k] - sy, room.ax[k] - sx)
+        base = rng.choice([along + 0.2, along - 0.2, along + math.pi - 0.2, vertex + 0.2, vertex - 0.2,
+                           along - math.pi / 2, rng.uniform(0, 2 * math.pi)]) + 2 * math.pi * rng.choice([0, 1, -1])
+        hs, hh = rng.choice([0.0, 1e-12, 0.05]), rng.choice([0.0, 1e-12, 0.01])
+        cones.append((sx - hs, sx + hs, sy - hs, sy + hs, base - hh, base + hh))
+    c = np.array(cones)
+    args = (IntervalArray(c[:, 0], c[:, 1]), IntervalArray(c[:, 2], c[:, 3]), IntervalArray(c[:, 4], c[:, 5]),
+            np.full(len(c), 0.2), room)  # fmt: skip
+    within = np.full(len(c), 1.0)
+    results = [(remoteness_boxes(*args, within=w, compiled=k), w) for w in (None, within)
+               for k in ([False, True] if kernels.AVAILABLE else [False])]  # fmt: skip
+    apices = 0
+    with mpmath.workdps(400):
+        for i, cone in enumerate(cones):
+            for sx, sy, h in itertools.product(cone[0:2], cone[2:4], cone[4:6]):
+                r = eq5_remoteness(mpmath.mpf(sx), mpmath.mpf(sy), mpmath.mpf(h), mpmath.mpf(0.2), room)
+                apices += r == 0
+                margin = abs(r) * mpmath.mpf(10) ** -50 if mpmath.isfinite(r) else 0
+                for res, w in results:
+                    lo, hi = mpmath.mpf(float(res.lo[i])), mpmath.mpf(float(res.hi[i]))
+                    if w is not None and r > w[i]:
+                        assert r >= lo + margin or lo > w[i], (i, sx, sy, h)
+                        continue
+                    assert (lo + margin <= r or r == lo == 0) and (r <= hi - margin or hi == r == mpmath.inf), (
+                        i, sx, sy, h, r, res.lo[i], res.hi[i])
+    assert apices > 20  # the apex-on-a-wall case is among them
