@@ -15,6 +15,8 @@ from hilloc.devices.natnet.protocol import SUPPORTED
 from hilloc.devices.natnet.reader import FrameSequence, NatNetReader, floor_pose, route_to
 from hilloc.simulation.scene import Scene
 
+from waiting import wait_until
+
 
 def drain(reader):
     out = []
@@ -24,10 +26,13 @@ def drain(reader):
 
 
 def run(emulator_kwargs=None, reader_kwargs=None, seconds=0.8, during=None):
+    """The reader against the emulator for ``seconds`` from its first frame (a loaded machine
+    connects late), then ``during``; the frames it took in."""
     emulator = NatNetEmulator(Scene(), **(emulator_kwargs or {}))
     address = emulator.start()
     reader = NatNetReader(address, ("robot",), **(reader_kwargs or {})).start()
     try:
+        wait_until(lambda: reader.health().frames)
         time.sleep(seconds)
         if during:
             during(emulator, reader)
@@ -87,7 +92,7 @@ def test_reconnects_after_the_server_falls_silent():
         emulator.go_silent(1.5)
         time.sleep(1.6)
         drain(reader)
-        time.sleep(1.5)
+        wait_until(lambda: reader.frames.qsize() > 60)  # back: frames again
 
     emulator, reader, frames = run(reader_kwargs={"timeout_s": 0.5}, during=outage)
     h = reader.health()
@@ -100,7 +105,7 @@ def test_missing_rigid_body_is_named():
     emulator = NatNetEmulator(Scene(), bodies=(EmulatedBody("robot", 1), EmulatedBody("wand", 2)))
     address = emulator.start()
     reader = NatNetReader(address, ("robto",)).start()
-    time.sleep(0.5)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     emulator.close()
     assert "natnet.rigid_bodies: 'robto' not streamed by Motive; it has 'robot', 'wand'" in reader.health().last_error
@@ -109,7 +114,7 @@ def test_missing_rigid_body_is_named():
 
 def test_unreachable_server_is_named():
     reader = NatNetReader(("127.0.0.1", 9), ("robot",), timeout_s=0.3).start()
-    time.sleep(0.5)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     assert "NatNet server 127.0.0.1:9" in reader.health().last_error
     assert not reader.running
@@ -209,7 +214,9 @@ def test_multicast_frames_are_taken_from_the_server_only():
     assert emulator.server_info().multicast and h.local_address == "127.0.0.1"
     assert h.rejected == 20 and h.last_rejected.startswith("127.0.0.2:")
     assert all(f.body("robot").x_m != 9.0 for f in frames)
-    assert len(frames) >= 0.5 * emulator.frames_sent and h.frames_out_of_sequence == 0
+    # Half or more of what the server multicast while the reader listened came through.
+    assert len(frames) >= 0.5 * (frames[-1].frame_number - frames[0].frame_number + 1)
+    assert h.frames_out_of_sequence == 0
     assert_matches_truth(emulator, frames)
 
 
@@ -222,7 +229,7 @@ def test_replies_are_taken_from_the_server_only():
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder,
     ):
         server.bind(("127.0.0.1", 0))
-        server.settimeout(2.0)
+        server.settimeout(20.0)
         reader = NatNetReader(server.getsockname(), ("robot",), timeout_s=1.0).start()
         try:
             _, client = server.recvfrom(65536)  # CONNECT
@@ -235,9 +242,7 @@ def test_replies_are_taken_from_the_server_only():
             intruder.sendto(n.packet(n.MessageId.MODEL_DEF, b"garbage"), client)
             time.sleep(0.05)
             server.sendto(n.packet(n.MessageId.MODEL_DEF, real), client)
-            deadline = time.monotonic() + 2.0
-            while not reader.health().connected and time.monotonic() < deadline:
-                time.sleep(0.01)
+            wait_until(lambda: reader.health().connected)
             h = reader.health()
         finally:
             reader.stop()
@@ -261,7 +266,7 @@ def test_non_finite_and_non_rotation_poses_are_dropped_and_counted():
     emulator = _FaultyPoses(Scene())
     address = emulator.start()
     reader = NatNetReader(address, ("robot",)).start()
-    time.sleep(0.6)
+    wait_until(lambda: reader.health().frames >= 60)  # half a second of frames, a third of them faulty
     reader.stop()
     emulator.close()
     frames = drain(reader)

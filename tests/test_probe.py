@@ -3,7 +3,6 @@
 import json
 import socket
 import threading
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +12,8 @@ from hilloc.devices.natnet import protocol as n
 from hilloc.devices.natnet.emulator import EmulatedBody, NatNetEmulator
 from hilloc.probe import probe
 from hilloc.simulation.scene import Scene
+
+from waiting import wait_until
 
 LIDAR_KEYS = {"port", "model", "firmware", "serial", "health", "scan_mode", "revolutions_per_s", "samples_per_s",
               "dropped_bytes", "background_learned", "bar_candidates_per_scan"}  # fmt: skip
@@ -49,7 +50,7 @@ def test_every_rigid_body_and_the_rejected_datagrams_are_shown(tmp_path):
     intruder_done = threading.Event()
 
     def intrude():
-        time.sleep(0.5)
+        wait_until(lambda: emulator._clients)  # once the probe's reader is a client of the server
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
             for client in list(emulator._clients):
                 for _ in range(5):
@@ -58,7 +59,7 @@ def test_every_rigid_body_and_the_rejected_datagrams_are_shown(tmp_path):
 
     threading.Thread(target=intrude, daemon=True).start()
     try:
-        result = probe(hardware, 1.5, {"natnet"})
+        result = probe(hardware, 3.0, {"natnet"})  # time for a loaded machine to connect and take them in
     finally:
         emulator.close()
     assert intruder_done.is_set()

@@ -30,9 +30,17 @@ def pty_emulator():
 
 
 def _stop(lidar):
+    """Stop the scan and throw away its tail, which pyrplidar leaves unread: until the line has
+    been quiet for 0.2 s (the emulator took the STOP; a loaded machine may take a while)."""
     lidar.stop()
-    time.sleep(0.05)
-    lidar.lidar_serial._serial.reset_input_buffer()  # pyrplidar leaves the scan's tail unread
+    port = lidar.lidar_serial._serial
+    quiet_since = deadline = time.monotonic()
+    deadline += 20.0
+    while time.monotonic() - quiet_since < 0.2 and time.monotonic() < deadline:
+        if port.in_waiting:
+            port.reset_input_buffer()
+            quiet_since = time.monotonic()
+        time.sleep(0.01)
 
 
 def test_pyrplidar_on_the_pty(pty_emulator, capsys):
@@ -98,7 +106,7 @@ def test_the_hilloc_reader_on_the_pty(pty_emulator):
 @pytest.mark.parametrize("stray", [b"\xa5\xa5", b"\xa5\x82\x19", b"\xa5\x84\x06\x71\x00\x00", b"\xa5"])
 def test_a_cut_or_stray_request_times_out_and_the_next_is_answered(stray):
     emu = RPLidarEmulator(Scene(), lab.LIDAR_POSES[0], SERIAL)
-    port = serial.serial_for_url(emu.start(), timeout=1.0)
+    port = serial.serial_for_url(emu.start(), timeout=10.0)  # an answer comes at once; a loaded machine is slow
     try:
         port.write(stray + p.encode_request(p.Command.GET_INFO))
         descriptor = p.ResponseDescriptor.decode(port.read(7))
@@ -115,7 +123,7 @@ def test_a_cut_or_stray_request_times_out_and_the_next_is_answered(stray):
 
 def test_lidar_conf_answers_follow_the_sdk_layout():
     emu = RPLidarEmulator(Scene(), lab.LIDAR_POSES[0], SERIAL, rotation_hz=5.5)
-    port = serial.serial_for_url(emu.start(), timeout=1.0)
+    port = serial.serial_for_url(emu.start(), timeout=10.0)  # an answer comes at once; a loaded machine is slow
 
     def conf(conf_type, mode=None):
         payload = p.LidarConf(conf_type, b"" if mode is None else mode.to_bytes(2, "little")).encode()
@@ -137,6 +145,7 @@ def test_lidar_conf_answers_follow_the_sdk_layout():
         assert conf(0x7F, 1) == b"Express\x00" and conf(0x7F, 2) == b"Boost\x00"
         assert conf(0x7F, 3) == b"Sensitivity\x00"
         port.write(p.encode_request(p.Command.GET_LIDAR_CONF, p.LidarConf(0x71, b"\x07\x00").encode()))
+        port.timeout = 1.0
         assert port.read(7) == b""  # no mode 7: silence, as for any entry the device does not know
     finally:
         port.close()
@@ -156,7 +165,7 @@ def test_boost_and_sensitivity_stream_ultra_capsules(mode):
     capsules; decoded as Slamtec's SDK does, every sample is one the emulator measured along its
     reported angle, its range within the noise bound plus the format's quantisation step."""
     emu = RPLidarEmulator(Scene(), lab.LIDAR_POSES[0], SERIAL, range_bound_m=0.02)
-    port = serial.serial_for_url(emu.start(), timeout=2.0)
+    port = serial.serial_for_url(emu.start(), timeout=10.0)  # 30 capsules take 0.5 s at the baud rate
     try:
         port.write(p.encode_request(p.Command.EXPRESS_SCAN, bytes((mode, 0, 0, 0, 0))))
         descriptor = p.ResponseDescriptor.decode(port.read(7))

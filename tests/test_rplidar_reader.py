@@ -15,6 +15,8 @@ from hilloc.devices.rplidar.reader import RPLidarReader
 from hilloc.simulation import lab
 from hilloc.simulation.scene import Scene
 
+from waiting import wait_until
+
 SERIAL = bytes.fromhex("8A2C9A84C0E29BD1A5E09DF0D4664A15")
 
 
@@ -163,7 +165,7 @@ def test_times_out_on_a_stalled_device_and_recovers(emulator):
 def test_full_queue_keeps_the_newest_and_counts_drops(emulator):
     reader = RPLidarReader("lidar1", emulator.url, queue_size=1).start()
     try:
-        time.sleep(1.2)
+        wait_until(lambda: reader.health().scans >= 4)  # no one takes from the queue meanwhile
     finally:
         reader.stop()
     h = reader.health()
@@ -173,7 +175,7 @@ def test_full_queue_keeps_the_newest_and_counts_drops(emulator):
 
 def test_wrong_serial_is_a_clear_error(emulator):
     reader = RPLidarReader("lidar3", emulator.url, expected_serial="00" * 16, reconnect_delay_s=0.1).start()
-    time.sleep(0.6)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     err = reader.health().last_error
     assert f"has serial {SERIAL.hex().upper()}, expected {'00' * 16}" in err
@@ -183,7 +185,7 @@ def test_wrong_serial_is_a_clear_error(emulator):
 def test_unreachable_port_is_named_and_no_thread_is_left():
     before = threading.active_count()
     reader = RPLidarReader("lidar1", "socket://127.0.0.1:9", reconnect_delay_s=0.05).start()
-    time.sleep(0.3)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     assert "cannot open port 'socket://127.0.0.1:9'" in reader.health().last_error
     assert not reader.running and threading.active_count() == before
@@ -200,7 +202,7 @@ def test_on_a_pty_the_dtr_ioctl_fails_and_is_counted_not_fatal():
     master, slave = os.openpty()
     try:
         reader = RPLidarReader("lidar1", os.ttyname(slave), timeout_s=0.3, reconnect_delay_s=0.1).start()
-        time.sleep(0.8)
+        wait_until(lambda: reader.health().dtr_unavailable and "GET_INFO" in (reader.health().last_error or ""))
         reader.stop()
     finally:
         os.close(master)
