@@ -1,6 +1,7 @@
 """`hilloc live --sim` end to end: real readers and protocols against the emulated lab,
 Rerun recording read back, raw log replayed to the same sets; and a lidar unplugged mid-run."""
 
+import itertools
 import json
 import subprocess
 import warnings
@@ -106,19 +107,27 @@ def test_one_lidar_unplugged_for_3_s(tmp_path, capsys):
     code = main([*args, "--session", "fault", "--sim-unplug", "lidar2:5:3"])
     assert code == 0
     assert "marker inside" in capsys.readouterr().out
+    # Judged on the times the readers stamped the scans with (the host's clock; the calibrated
+    # clock offsets are 0, so steps are on it too), not on when the recorder wrote them, and
+    # on the scans taken in: a step needs the bar in that lidar's view, which it can leave for
+    # seconds. The run's clock starts once the service is up: 5 s is counted from then.
     messages = list(read_recording(tmp_path / "fault.mcap"))
-    t0 = messages[0].publish_time_s  # the config record: written as the service starts
-    scans, steps = {}, {}  # scans taken in per lidar; steps need the bar in that lidar's view
+    scans = {}
     for m in messages:
         if m.topic.endswith("/scan"):
-            scans.setdefault(m.payload.lidar_id, []).append(m.publish_time_s - t0)
-        elif m.topic == "/estimate/step":
-            steps.setdefault(m.payload["lidar_id"], []).append(m.publish_time_s - t0)
-    assert not [t for t in scans["lidar2"] + steps.get("lidar2", []) if 5.5 < t < 7.5]
-    for other in ("lidar1", "lidar3"):
-        assert [t for t in scans[other] if 5.5 < t < 7.5]  # the others kept reading while lidar2 was out
-    assert [t for lid in ("lidar1", "lidar3") for t in steps.get(lid, []) if 5.5 < t < 7.5]  # and estimating
-    assert max(scans["lidar2"]) > 13.0  # and lidar2 came back, to the end of the run
+            scans.setdefault(m.payload.lidar_id, []).append((m.payload.t_start_s, m.payload.t_end_s))
+    steps = [(m.payload["lidar_id"], m.payload["time_s"]) for m in messages if m.topic == "/estimate/step"]
+    first = min(t for taken in scans.values() for t, _ in taken)
+    last = max(t for taken in scans.values() for _, t in taken)
+    lidar2 = sorted(scans["lidar2"])
+    out_from, back_at = max(((a[1], b[0]) for a, b in itertools.pairwise(lidar2)), key=lambda gap: gap[1] - gap[0])
+    assert 2.5 < back_at - out_from < 7.0  # out for the 3 s, back within a few seconds of the device
+    assert 3.0 < out_from - first < 7.0  # unplugged about 5 s into the run
+    during = (out_from + 0.25, back_at - 0.25)
+    for other in ("lidar1", "lidar3"):  # the others kept reading while lidar2 was out ...
+        assert [t for t, _ in scans[other] if during[0] < t < during[1]], other
+    assert [t for lidar, t in steps if lidar != "lidar2" and during[0] < t < during[1]]  # ... and estimating
+    assert max(t for _, t in lidar2) > last - 1.0  # and lidar2 came back, to the end of the run
 
 
 def test_a_detection_only_log_replays(tmp_path):

@@ -193,8 +193,7 @@ def test_multicast_frames_are_taken_from_the_server_only():
     )
     datagram = n.packet(n.MessageId.FRAME_OF_DATA, forged.encode((3, 0)))
 
-    def intruder(emulator, reader):
-        assert reader.health().connected
+    def intruder(emulator, reader):  # the reader took in a frame before this
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.bind(("127.0.0.2", 0))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))

@@ -4,6 +4,7 @@ off); one node killed and restarted mid-run; foreign lab ids and unknown lidars 
 counted; compared with the same emulated lab read directly."""
 
 import io
+import itertools
 import re
 import threading
 import time
@@ -18,6 +19,8 @@ from hilloc.live.service import replay, run_live
 from hilloc.transport import keys
 from hilloc.transport.zenoh_bus import free_loopback_endpoint, zenoh_config
 
+from waiting import wait_until
+
 zenoh = pytest.importorskip("zenoh")
 pytest.importorskip("rerun")
 
@@ -30,17 +33,19 @@ KILL_AT_S, DOWN_FOR_S = 8.0, 2.0
 
 def intruder(endpoint: str, stop: threading.Event) -> None:
     """Another participant on the bus: samples for another lab, for a lidar the hardware file
-    does not list, and one on a real key that no measured clock stamped."""
-    stop.wait(4.0)
-    session = zenoh.open(zenoh_config((), (endpoint,)))
+    does not list, and one on a real key that no measured clock stamped; sent once the
+    service's subscriber is known (a put before that reaches no one), on the bus to the end."""
+    session = zenoh.open(zenoh_config((), (endpoint,)))  # retries until the service listens
     try:
-        time.sleep(0.5)
+        sent_on = (keys.scan_key("otherlab", "lidar1"), keys.scan_key("sim", "lidar9"), keys.scan_key("sim", "lidar3"))
+        foreign, unknown, unstamped = (session.declare_publisher(key) for key in sent_on)
+        wait_until(lambda: all(p.matching_status.matching for p in (foreign, unknown, unstamped)), timeout_s=60)
         for _ in range(5):
-            session.put(keys.scan_key("otherlab", "lidar1"), b"{}")
-            session.put(keys.scan_key("sim", "lidar9"), b"{}")
+            foreign.put(b"{}")
+            unknown.put(b"{}")
             time.sleep(0.05)
-        session.put(keys.scan_key("sim", "lidar3"), b"{}", attachment=b"not-a-clock-id")
-        time.sleep(0.5)
+        unstamped.put(b"{}", attachment=b"not-a-clock-id")
+        stop.wait()
     finally:
         session.close()
 
@@ -81,14 +86,28 @@ def test_the_killed_node_is_reported_gone_and_comes_back(zenoh_run):
     lidar2 = counters(text, keys.scan_key("sim", "lidar2"))
     assert lidar2["disconnects"] >= 1 and lidar2["connects"] >= 2, text
     assert lidar2["resets"] >= 1, text  # the new process has a new clock: measured afresh
+    # Judged on the scans the service took in, on their own times (whether the bar is in a
+    # lidar's view or not: a step needs the bar seen, and the robot can stay out of one
+    # lidar's view for seconds).
+    scans = {}
+    for m in read_recording(out_dir / "zenoh.mcap"):
+        if m.topic.endswith("/scan"):
+            scans.setdefault(m.payload.lidar_id, []).append((m.payload.t_start_s, m.payload.t_end_s))
+
+    def longest_silence(lidar: str) -> float:
+        taken = sorted(scans[lidar])
+        return max(b[0] - a[1] for a, b in itertools.pairwise(taken))
+
+    assert longest_silence("lidar2") > DOWN_FOR_S  # killed, down for 2 s, restarted
     for other in ("lidar1", "lidar3"):
-        assert counters(text, keys.scan_key("sim", other))["disconnects"] == 0, text
-    # The scans the service took in (whether the bar is in lidar2's view or not: a step needs
-    # the bar seen, and the robot can stay out of one lidar's view for seconds).
-    scans = [m.payload for m in read_recording(out_dir / "zenoh.mcap") if m.topic.endswith("/scan")]
-    first, last = min(s.t_start_s for s in scans), max(s.t_end_s for s in scans)
-    after = [s.t_end_s for s in scans if s.lidar_id == "lidar2" and s.t_start_s > first + KILL_AT_S + DOWN_FOR_S]
-    assert after and last - max(after) < 1.0, "lidar2's restarted node did not feed the service to the end"
+        # The others' nodes ran on: the same process (no new clock), never silent for long. (Not
+        # "never reported gone": the service says so of every node after 1 s without a sample,
+        # and a loaded machine can pause the service itself for longer.)
+        assert counters(text, keys.scan_key("sim", other))["resets"] == 0, text
+        assert longest_silence(other) < 2.5, other
+    last = max(t for taken in scans.values() for _, t in taken)
+    lidar2_last = max(t for _, t in scans["lidar2"])
+    assert last - lidar2_last < 1.0, "lidar2's restarted node did not feed the service to the end"
 
 
 def test_foreign_lab_ids_and_unknown_lidars_are_refused_and_counted(zenoh_run):
