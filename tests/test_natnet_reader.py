@@ -3,8 +3,10 @@
 import dataclasses
 import math
 import os
+import queue
 import socket
 import struct
+import threading
 import time
 
 import pytest
@@ -298,3 +300,33 @@ def test_frames_missing_counts_forward_gaps_of_accepted_frames_only():
     # After a real outage of 1 s, a jump of 120 frames is plausible and counted.
     seq.accept(53 + 121, t + 1.0)
     assert seq.missing == 2 + 120
+
+
+def test_a_stalled_reader_thread_is_not_a_silent_server():
+    """The host does not run the reader's thread for 1.5 s (here: handing on a frame stalls it):
+    the frames sent meanwhile wait in the socket, and it reads on, instead of reporting the
+    server silent and reconnecting (which threw away a second or more of ground truth)."""
+
+    class Stalling(queue.Queue):
+        stall = threading.Event()
+
+        def put_nowait(self, item):
+            if self.stall.is_set():
+                self.stall.clear()
+                time.sleep(1.5)
+            super().put_nowait(item)
+
+    emulator = NatNetEmulator(Scene())
+    address = emulator.start()
+    reader = NatNetReader(address, ("robot",))
+    reader.frames = Stalling(maxsize=1000)
+    reader.start()
+    try:
+        wait_until(lambda: reader.health().frames >= 10)
+        Stalling.stall.set()
+        wait_until(lambda: reader.health().frames >= 250)  # the stalled 1.5 s and half a second more
+    finally:
+        reader.stop()
+        emulator.close()
+    h = reader.health()
+    assert h.frames >= 250 and h.timeouts == 0 and h.connects == 1, h

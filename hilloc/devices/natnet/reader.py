@@ -66,6 +66,10 @@ class NatNetHealth:
     last_error: str | None = None
 
 
+#: The read loop turns at least every 50 ms (the sockets' timeout): a longer time between two
+#: turns is this thread not running (a loaded host), not the server falling silent.
+STALLED_S = 0.25
+
 #: No Motive frame rate exceeds this (Hz): a frame number further ahead than this rate allows
 #: since the last accepted frame is a corrupted number, not lost frames.
 MAX_FRAME_RATE_HZ = 2000.0
@@ -245,10 +249,13 @@ class NatNetReader(DeviceReader[MocapFrame]):
         self._count(connected=True, connects=1, server_version=f"{version[0]}.{version[1]}",
                     server_name=info.sender.name)  # fmt: skip
         sequence = FrameSequence()
-        last_data = last_keep_alive = self.clock()
+        last_data = last_keep_alive = last_turn = self.clock()
         source = data or command
         while not self._stop.is_set():
             now = self.clock()
+            if now - last_turn > STALLED_S:  # the frames sent meanwhile wait in the socket: read them
+                last_data += now - last_turn
+            last_turn = now
             if now - last_keep_alive >= 1.0:
                 command.sendto(n.packet(n.MessageId.KEEP_ALIVE, b""), self.server)
                 last_keep_alive = now
