@@ -215,15 +215,27 @@ def test_on_a_pty_the_dtr_ioctl_fails_and_is_counted_not_fatal():
 
 
 def test_emulator_keeps_within_the_baud_rate(emulator):
+    """Bytes a second over 1 s windows. A window this process did not run through (a loaded
+    host paused it: the sleep overran) is not counted, nor the one after it, which gets the
+    bytes held up in the socket meanwhile."""
     reader = RPLidarReader("lidar1", emulator.url).start()
+    rates, after_a_pause = [], False
     try:
         assert collect(reader, 1)
-        before, t0 = reader.health().bytes_received, time.monotonic()
-        time.sleep(1.0)
-        rate = (reader.health().bytes_received - before) / (time.monotonic() - t0)
+        deadline = time.monotonic() + 30
+        while len(rates) < 2 and time.monotonic() < deadline:
+            before, t0 = reader.health().bytes_received, time.monotonic()
+            time.sleep(1.0)
+            elapsed = time.monotonic() - t0
+            paused = elapsed > 1.1
+            if not paused and not after_a_pause:
+                rates.append((reader.health().bytes_received - before) / elapsed)
+            after_a_pause = paused
     finally:
         reader.stop()
-    assert 0.8 * 10000 < rate <= 1.05 * 115200 / 10  # 2000 nodes/s x 5 bytes, under 8N1 at 115200
+    assert len(rates) == 2
+    for rate in rates:
+        assert 0.8 * 10000 < rate <= 1.05 * 115200 / 10  # 2000 nodes/s x 5 bytes, under 8N1 at 115200
 
 
 @pytest.mark.parametrize("mode", ["standard", "express"])
