@@ -90,9 +90,9 @@ def test_loss_and_malformed_packets_are_counted_and_survived():
 
 
 def test_reconnects_after_the_server_falls_silent():
-    def outage(emulator, reader):
-        emulator.go_silent(1.5)
-        time.sleep(1.6)
+    def outage(emulator, reader):  # 3 s: silent for longer than the timeout even if the host pauses this process
+        emulator.go_silent(3.0)
+        time.sleep(3.1)
         drain(reader)
         wait_until(lambda: reader.frames.qsize() > 60)  # back: frames again
 
@@ -302,10 +302,11 @@ def test_frames_missing_counts_forward_gaps_of_accepted_frames_only():
     assert seq.missing == 2 + 120
 
 
-def test_a_stalled_reader_thread_is_not_a_silent_server():
-    """The host does not run the reader's thread for 1.5 s (here: handing on a frame stalls it):
-    the frames sent meanwhile wait in the socket, and it reads on, instead of reporting the
-    server silent and reconnecting (which threw away a second or more of ground truth)."""
+def test_a_stalled_reader_thread_is_not_a_silent_server_and_stamps_nothing_late():
+    """The host does not run the reader's thread for 1.5 s (here: handing on a frame stalls it).
+    That is not the server falling silent: no timeout, no reconnection (which lost a second or
+    more of ground truth). The frames that waited in the socket meanwhile are left out and
+    counted: stamped as read, they would put the body where it was up to 1.5 s before."""
 
     class Stalling(queue.Queue):
         stall = threading.Event()
@@ -319,14 +320,16 @@ def test_a_stalled_reader_thread_is_not_a_silent_server():
     emulator = NatNetEmulator(Scene())
     address = emulator.start()
     reader = NatNetReader(address, ("robot",))
-    reader.frames = Stalling(maxsize=1000)
+    reader.frames = Stalling()  # unbounded: every frame handed on is kept
     reader.start()
     try:
         wait_until(lambda: reader.health().frames >= 10)
         Stalling.stall.set()
-        wait_until(lambda: reader.health().frames >= 250)  # the stalled 1.5 s and half a second more
+        wait_until(lambda: reader.health().frames >= 250)  # the stall and about 2 s on
     finally:
         reader.stop()
         emulator.close()
     h = reader.health()
-    assert h.frames >= 250 and h.timeouts == 0 and h.connects == 1, h
+    assert h.timeouts == 0 and h.connects == 1 and h.frames_stale > 100, h  # 1.5 s at 120 Hz
+    delays = [f.t_received_s - f.server_time_s for f in drain(reader)]
+    assert len(delays) >= 250 and max(delays) - min(delays) < 0.5  # every frame stamped as it came

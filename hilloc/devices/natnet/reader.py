@@ -55,6 +55,7 @@ class NatNetHealth:
     packets: int = 0
     frames: int = 0
     frames_dropped: int = 0  # queue full
+    frames_stale: int = 0  # waited in the socket while this thread did not run: their arrival time is unknown
     frames_missing: int = 0  # gaps in the frame numbers of accepted frames (lost datagrams)
     frames_out_of_sequence: int = 0  # repeated, backward or implausibly far ahead: not counted as gaps
     malformed: int = 0
@@ -66,8 +67,10 @@ class NatNetHealth:
     last_error: str | None = None
 
 
-#: The read loop turns at least every 50 ms (the sockets' timeout): a longer time between two
-#: turns is this thread not running (a loaded host), not the server falling silent.
+#: The read loop turns at least every 50 ms (the sockets' timeout): a longer turn is this
+#: thread not running (a loaded host), not the server falling silent. The frames that came
+#: meanwhile waited in the socket: stamped as read, they would say where the body was up to
+#: that long ago is where it is now (the ground truth would be off by the body's motion).
 STALLED_S = 0.25
 
 #: No Motive frame rate exceeds this (Hz): a frame number further ahead than this rate allows
@@ -107,6 +110,21 @@ def route_to(host: str, port: int) -> str:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.connect((host, port))
         return probe.getsockname()[0]
+
+
+def _drain(sock: socket.socket) -> int:
+    """Throw away the datagrams waiting in ``sock``; how many there were."""
+    count = 0
+    sock.setblocking(False)
+    try:
+        while True:
+            try:
+                sock.recvfrom(65536)
+            except BlockingIOError:
+                return count
+            count += 1
+    finally:
+        sock.settimeout(0.05)
 
 
 def finite_pose(body: n.RigidBody) -> bool:
@@ -253,8 +271,9 @@ class NatNetReader(DeviceReader[MocapFrame]):
         source = data or command
         while not self._stop.is_set():
             now = self.clock()
-            if now - last_turn > STALLED_S:  # the frames sent meanwhile wait in the socket: read them
-                last_data += now - last_turn
+            if now - last_turn > STALLED_S:  # stalled between two reads
+                self._count(frames_stale=_drain(source))
+                last_data = now = self.clock()
             last_turn = now
             if now - last_keep_alive >= 1.0:
                 command.sendto(n.packet(n.MessageId.KEEP_ALIVE, b""), self.server)
@@ -267,6 +286,10 @@ class NatNetReader(DeviceReader[MocapFrame]):
             except TimeoutError:
                 continue
             received = self.clock()
+            if received - now > STALLED_S:  # stalled in the read: this datagram waited too
+                self._count(frames_stale=1 + _drain(source))
+                last_data = last_turn = self.clock()
+                continue
             self._count(packets=1)
             if not self._from_server(sender, multicast=data is not None):
                 self._reject(sender)
