@@ -100,11 +100,13 @@ def test_the_killed_node_is_reported_gone_and_comes_back(zenoh_run):
 
     assert longest_silence("lidar2") > DOWN_FOR_S  # killed, down for 2 s, restarted
     for other in ("lidar1", "lidar3"):
-        # The others' nodes ran on: the same process (no new clock), never silent for long. (Not
-        # "never reported gone": the service says so of every node after 1 s without a sample,
-        # and a loaded machine can pause the service itself for longer.)
+        # The others' nodes ran on: the same process (no new clock), and their scans without a
+        # gap (a reader dates each sample by its place in the byte stream: a paused node leaves
+        # none; measured 3 ms with the service paused 1.2 s every 4 s). Not "never reported
+        # gone": the service says so of every node after 1 s without a sample, and a loaded
+        # machine can pause the service itself for longer.
         assert counters(text, keys.scan_key("sim", other))["resets"] == 0, text
-        assert longest_silence(other) < 2.5, other
+        assert longest_silence(other) < 1.0, other
     last = max(t for taken in scans.values() for _, t in taken)
     lidar2_last = max(t for _, t in scans["lidar2"])
     assert last - lidar2_last < 1.0, "lidar2's restarted node did not feed the service to the end"
