@@ -122,7 +122,7 @@ def test_one_lidar_unplugged_for_3_s(tmp_path, capsys):
     lidar2 = sorted(scans["lidar2"])
     out_from, back_at = max(((a[1], b[0]) for a, b in itertools.pairwise(lidar2)), key=lambda gap: gap[1] - gap[0])
     assert 2.5 < back_at - out_from < 7.0  # out for the 3 s, back within a few seconds of the device
-    assert 3.0 < out_from - first < 7.0  # unplugged about 5 s into the run
+    assert 2.0 < out_from - first < 7.0  # unplugged about 5 s in (the first scans come late when loaded)
     during = (out_from + 0.25, back_at - 0.25)
     for other in ("lidar1", "lidar3"):  # the others kept reading while lidar2 was out ...
         assert [t for t, _ in scans[other] if during[0] < t < during[1]], other
