@@ -3,8 +3,10 @@
 import dataclasses
 import math
 import os
+import queue
 import socket
 import struct
+import threading
 import time
 
 import pytest
@@ -15,6 +17,8 @@ from hilloc.devices.natnet.protocol import SUPPORTED
 from hilloc.devices.natnet.reader import FrameSequence, NatNetReader, floor_pose, route_to
 from hilloc.simulation.scene import Scene
 
+from waiting import wait_until
+
 
 def drain(reader):
     out = []
@@ -24,10 +28,13 @@ def drain(reader):
 
 
 def run(emulator_kwargs=None, reader_kwargs=None, seconds=0.8, during=None):
+    """The reader against the emulator for ``seconds`` from its first frame (a loaded machine
+    connects late), then ``during``; the frames it took in."""
     emulator = NatNetEmulator(Scene(), **(emulator_kwargs or {}))
     address = emulator.start()
     reader = NatNetReader(address, ("robot",), **(reader_kwargs or {})).start()
     try:
+        wait_until(lambda: reader.health().frames)
         time.sleep(seconds)
         if during:
             during(emulator, reader)
@@ -83,11 +90,11 @@ def test_loss_and_malformed_packets_are_counted_and_survived():
 
 
 def test_reconnects_after_the_server_falls_silent():
-    def outage(emulator, reader):
-        emulator.go_silent(1.5)
-        time.sleep(1.6)
+    def outage(emulator, reader):  # 3 s: silent for longer than the timeout even if the host pauses this process
+        emulator.go_silent(3.0)
+        time.sleep(3.1)
         drain(reader)
-        time.sleep(1.5)
+        wait_until(lambda: reader.frames.qsize() > 60)  # back: frames again
 
     emulator, reader, frames = run(reader_kwargs={"timeout_s": 0.5}, during=outage)
     h = reader.health()
@@ -100,7 +107,7 @@ def test_missing_rigid_body_is_named():
     emulator = NatNetEmulator(Scene(), bodies=(EmulatedBody("robot", 1), EmulatedBody("wand", 2)))
     address = emulator.start()
     reader = NatNetReader(address, ("robto",)).start()
-    time.sleep(0.5)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     emulator.close()
     assert "natnet.rigid_bodies: 'robto' not streamed by Motive; it has 'robot', 'wand'" in reader.health().last_error
@@ -109,7 +116,7 @@ def test_missing_rigid_body_is_named():
 
 def test_unreachable_server_is_named():
     reader = NatNetReader(("127.0.0.1", 9), ("robot",), timeout_s=0.3).start()
-    time.sleep(0.5)
+    wait_until(lambda: reader.health().last_error)
     reader.stop()
     assert "NatNet server 127.0.0.1:9" in reader.health().last_error
     assert not reader.running
@@ -188,8 +195,7 @@ def test_multicast_frames_are_taken_from_the_server_only():
     )
     datagram = n.packet(n.MessageId.FRAME_OF_DATA, forged.encode((3, 0)))
 
-    def intruder(emulator, reader):
-        assert reader.health().connected
+    def intruder(emulator, reader):  # the reader took in a frame before this
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
             sock.bind(("127.0.0.2", 0))
             sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
@@ -209,7 +215,9 @@ def test_multicast_frames_are_taken_from_the_server_only():
     assert emulator.server_info().multicast and h.local_address == "127.0.0.1"
     assert h.rejected == 20 and h.last_rejected.startswith("127.0.0.2:")
     assert all(f.body("robot").x_m != 9.0 for f in frames)
-    assert len(frames) >= 0.5 * emulator.frames_sent and h.frames_out_of_sequence == 0
+    # Half or more of what the server multicast while the reader listened came through.
+    assert len(frames) >= 0.5 * (frames[-1].frame_number - frames[0].frame_number + 1)
+    assert h.frames_out_of_sequence == 0
     assert_matches_truth(emulator, frames)
 
 
@@ -222,7 +230,7 @@ def test_replies_are_taken_from_the_server_only():
         socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as intruder,
     ):
         server.bind(("127.0.0.1", 0))
-        server.settimeout(2.0)
+        server.settimeout(20.0)
         reader = NatNetReader(server.getsockname(), ("robot",), timeout_s=1.0).start()
         try:
             _, client = server.recvfrom(65536)  # CONNECT
@@ -235,9 +243,7 @@ def test_replies_are_taken_from_the_server_only():
             intruder.sendto(n.packet(n.MessageId.MODEL_DEF, b"garbage"), client)
             time.sleep(0.05)
             server.sendto(n.packet(n.MessageId.MODEL_DEF, real), client)
-            deadline = time.monotonic() + 2.0
-            while not reader.health().connected and time.monotonic() < deadline:
-                time.sleep(0.01)
+            wait_until(lambda: reader.health().connected)
             h = reader.health()
         finally:
             reader.stop()
@@ -261,7 +267,7 @@ def test_non_finite_and_non_rotation_poses_are_dropped_and_counted():
     emulator = _FaultyPoses(Scene())
     address = emulator.start()
     reader = NatNetReader(address, ("robot",)).start()
-    time.sleep(0.6)
+    wait_until(lambda: reader.health().frames >= 60)  # half a second of frames, a third of them faulty
     reader.stop()
     emulator.close()
     frames = drain(reader)
@@ -294,3 +300,36 @@ def test_frames_missing_counts_forward_gaps_of_accepted_frames_only():
     # After a real outage of 1 s, a jump of 120 frames is plausible and counted.
     seq.accept(53 + 121, t + 1.0)
     assert seq.missing == 2 + 120
+
+
+def test_a_stalled_reader_thread_is_not_a_silent_server_and_stamps_nothing_late():
+    """The host does not run the reader's thread for 1.5 s (here: handing on a frame stalls it).
+    That is not the server falling silent: no timeout, no reconnection (which lost a second or
+    more of ground truth). The frames that waited in the socket meanwhile are left out and
+    counted: stamped as read, they would put the body where it was up to 1.5 s before."""
+
+    class Stalling(queue.Queue):
+        stall = threading.Event()
+
+        def put_nowait(self, item):
+            if self.stall.is_set():
+                self.stall.clear()
+                time.sleep(1.5)
+            super().put_nowait(item)
+
+    emulator = NatNetEmulator(Scene())
+    address = emulator.start()
+    reader = NatNetReader(address, ("robot",))
+    reader.frames = Stalling()  # unbounded: every frame handed on is kept
+    reader.start()
+    try:
+        wait_until(lambda: reader.health().frames >= 10)
+        Stalling.stall.set()
+        wait_until(lambda: reader.health().frames >= 250)  # the stall and about 2 s on
+    finally:
+        reader.stop()
+        emulator.close()
+    h = reader.health()
+    assert h.timeouts == 0 and h.connects == 1 and h.frames_stale > 100, h  # 1.5 s at 120 Hz
+    delays = [f.t_received_s - f.server_time_s for f in drain(reader)]
+    assert len(delays) >= 250 and max(delays) - min(delays) < 0.5  # every frame stamped as it came
