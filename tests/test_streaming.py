@@ -209,3 +209,35 @@ def test_a_streamed_fold_carries_the_sweeps_clock_bound_into_the_motion_slack(la
     for sector in interleaved(25, np.random.default_rng(3), scene):
         pipeline.stream(replace(sector, time_bound_s=bound))
     assert slacks and min(slacks) >= calibration.max_speed_mps * bound
+
+
+def test_whole_revolutions_fold_every_turn_where_the_bar_is_at_the_scan_end():
+    """Whole revolutions streamed as one chunk each (a node's, a replayed log's): where the bar's
+    bearing is near the revolution's last sample, its next sweep held a cluster open in the
+    sector at every chunk's end, and the pass, looked for only there, never came (lidar1 folded
+    nothing for 8.9 s from 4.9 s on, where the scan-wise fold stepped every revolution; the
+    flaky-test audit). The pass is looked for within the chunk: every lidar folds at most about
+    a second apart, each fold holding the bar (exact)."""
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    from hilloc.live.service import SIM_BEARING_NOISE_RAD, SIM_RANGE_NOISE_M
+    from hilloc.simulation.world import Pose2D
+
+    detector = DetectorConfig(bar_radius_m=hardware.bar_radius_m, bearing_noise_rad=SIM_BEARING_NOISE_RAD,
+                              range_noise_m=SIM_RANGE_NOISE_M)  # fmt: skip
+    pipeline = LabPipeline(hardware, calibration, detector)
+    scene = Scene(bar_radius_m=hardware.bar_radius_m, robot_radius_m=hardware.robot_radius_m)
+    rng = np.random.default_rng(0)
+    period = 364 * 500e-6
+    folds = {c.lidar_id: [] for c in calibration.lidars}
+    for k in range(int(14 / period)):
+        for i, c in enumerate(calibration.lidars):
+            pose = Pose2D(c.x_m, c.y_m, c.heading_rad)
+            scan, _ = simulate_scan(scene, c.lidar_id, pose, k * period + i * 0.05, rng,
+                                    SIM_BEARING_NOISE_RAD, SIM_RANGE_NOISE_M)  # fmt: skip
+            result = pipeline.stream(scan)
+            if result is not None:
+                assert result.status.ok and contains(result.state.markers[0], scene.bar_centre(result.time_s))
+                folds[c.lidar_id].append(result.time_s)
+    for lidar_id, times in folds.items():
+        assert max(np.diff([2.0, *times, 14.0])) < 1.5, (lidar_id, max(np.diff([2.0, *times, 14.0])))

@@ -148,6 +148,10 @@ def _plus(gap_s: float, bound_s: float) -> float:
     return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
 
 
+#: Samples between two looks for a completed pass in a streamed scan (a few degrees of sweep).
+PASS_CHECK_SAMPLES = 16
+
+
 @dataclass
 class _Sweep:
     """A lidar's streaming state: its detector, the candidates waiting for the sweep to pass
@@ -263,27 +267,37 @@ class LabPipeline:
         if sweep.window_start_s is None and len(scan):
             sweep.window_start_s = float(scan.sample_times_s[0])
             sweep.window_start_angle_rad = float(scan.angles_rad[0])
-        closed = sweep.detector.feed(scan)
-        if sweep.detector.restarts != sweep.restarts:
-            # A break in the sweep: the pass being collected is incomplete and is not folded in.
-            self.sweep_breaks += sweep.detector.restarts - sweep.restarts
-            sweep.restarts, sweep.pending = sweep.detector.restarts, []
-            sweep.window_start_rad = sweep.detector.restarted_at_rad
-            sweep.window_start_s = sweep.detector.restarted_at_s
-            sweep.window_start_angle_rad = sweep.detector.restarted_at_angle_rad
-        for detection in closed:
-            if self._may_be_marker(scan.lidar_id, detection):
-                sweep.pending.append(detection)
-            else:
-                self.outside_sector += 1
-        if not self._sector_passed(scan.lidar_id, sweep):
-            return None
+        # The pass is looked for after every block of samples, not only at the scan's end: there
+        # the bar's next sweep can hold a cluster open in the sector, every revolution, when the
+        # scans end near the bar's bearing (whole revolutions, a node's). One fold per call; a
+        # later pass in the same scan waits for the next call.
+        result = None
+        for closed in sweep.detector.feed_blocks(scan, PASS_CHECK_SAMPLES):
+            if sweep.detector.restarts != sweep.restarts:
+                # A break in the sweep: the pass being collected is incomplete and is not folded in.
+                self.sweep_breaks += sweep.detector.restarts - sweep.restarts
+                sweep.restarts, sweep.pending = sweep.detector.restarts, []
+                sweep.window_start_rad = sweep.detector.restarted_at_rad
+                sweep.window_start_s = sweep.detector.restarted_at_s
+                sweep.window_start_angle_rad = sweep.detector.restarted_at_angle_rad
+            for detection in closed:
+                if self._may_be_marker(scan.lidar_id, detection):
+                    sweep.pending.append(detection)
+                else:
+                    self.outside_sector += 1
+            if result is None and self._sector_passed(scan.lidar_id, sweep):
+                result = self._fold_pass(scan.lidar_id, sweep)
+                sweep.time_bound_s = scan.time_bound_s  # the scan's samples after the pass carry it too
+        return result
+
+    def _fold_pass(self, lidar_id: str, sweep: _Sweep) -> StepResult | None:
+        """Fold in the candidates of a completed pass; the next window starts here."""
         group, sweep.pending = tuple(sweep.pending), []
         detector = sweep.detector
         sweep.window_start_rad, sweep.window_start_s = detector.swept_rad, detector.time_s
         sweep.window_start_angle_rad = detector.angle_rad
         bound, sweep.time_bound_s = sweep.time_bound_s, 0.0
-        return self._fold(scan.lidar_id, group, bound)
+        return self._fold(lidar_id, group, bound)
 
     def _grown_markers(
         self, time_s: float, time_bound_s: float = 0.0, since_s: float | None = None

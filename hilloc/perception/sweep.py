@@ -32,6 +32,7 @@ was collecting is cut, and where, when and at which angle the sweep took up agai
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -90,12 +91,22 @@ class SweepDetector:
 
     def feed(self, scan: LidarScan) -> list[BarDetection]:
         """The candidates closed by these samples (the lidar's next ones), in the order closed."""
+        return [d for closed in self.feed_blocks(scan, max(1, len(scan))) for d in closed]
+
+    def feed_blocks(self, scan: LidarScan, block: int) -> Iterator[list[BarDetection]]:
+        """``feed`` in blocks of at most ``block`` samples: after each block, the candidates it
+        closed (the detector's state is then that of the samples so far)."""
         if len(scan) == 0:
-            return []
-        angles, ranges, times = scan.angles_rad, scan.ranges_m, scan.sample_times_s
-        foreground = foreground_mask(angles, ranges, self.background, self.config)
+            return
+        foreground = foreground_mask(scan.angles_rad, scan.ranges_m, self.background, self.config).tolist()
+        angles, ranges, times = scan.angles_rad.tolist(), scan.ranges_m.tolist(), scan.sample_times_s.tolist()
+        for start in range(0, len(angles), block):
+            stop = start + block
+            yield self._feed(angles[start:stop], ranges[start:stop], times[start:stop], foreground[start:stop])
+
+    def _feed(self, angles: list[float], ranges: list[float], times: list[float], foreground: list[bool]):
         closed: list[BarDetection] = []
-        for a, r, t, fg in zip(angles.tolist(), ranges.tolist(), times.tolist(), foreground.tolist(), strict=True):
+        for a, r, t, fg in zip(angles, ranges, times, foreground, strict=True):
             if self.time_s is not None and t - self.time_s > MAX_GAP_S:
                 self._open, closed, self.angle_rad = [], [], None
                 self.restarts += 1
