@@ -211,6 +211,32 @@ def test_a_streamed_fold_carries_the_sweeps_clock_bound_into_the_motion_slack(la
     assert slacks and min(slacks) >= calibration.max_speed_mps * bound
 
 
+def test_a_fold_within_a_scan_leaves_that_scans_clock_bound_to_its_later_samples(lab_files):
+    """Whole revolutions as chunks, each lidar's clock bound 0.5 s and 0 s on alternate
+    revolutions: a pass completed within a scan folds there, and the scan's samples after it
+    still carry its bound, into the next fold's motion slack (every folded detection whose
+    newest sample is in a 0.5-s scan has slack >= v_max x 0.5 s)."""
+    hardware, calibration = lab_files
+    scene = Scene()
+    detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
+    pipeline = LabPipeline(hardware, calibration, detector)
+    handed = []
+    pipeline.fold_listeners.append(lambda index, t, dets: handed.append(dets))
+    bounded, checked = [], 0
+    for k, scan in enumerate(interleaved(30, np.random.default_rng(5), scene, sizes=(100_000,))):
+        scan = replace(scan, time_bound_s=0.5 if k // 3 % 2 else 0.0)
+        if scan.time_bound_s:
+            bounded.append((scan.lidar_id, float(scan.sample_times_s[0]), float(scan.sample_times_s[-1])))
+        result = pipeline.stream(scan)
+        if result is None:
+            continue
+        for found, given in zip(result.detections, handed[-1], strict=True):
+            if any(lidar == result.lidar_id and lo <= found.newest_sample_s <= hi for lidar, lo, hi in bounded):
+                checked += 1
+                assert given.motion_slack_m >= calibration.max_speed_mps * 0.5, (result.step, found)
+    assert checked > 10
+
+
 def test_whole_revolutions_fold_every_turn_where_the_bar_is_at_the_scan_end():
     """Whole revolutions streamed as one chunk each (a node's, a replayed log's): where the bar's
     bearing is near the revolution's last sample, its next sweep held a cluster open in the
