@@ -10,7 +10,6 @@ import math
 from dataclasses import replace
 
 import numpy as np
-import pytest
 
 from hilloc.config import load_calibration, load_hardware
 from hilloc.live.pipeline import LabPipeline
@@ -58,7 +57,6 @@ def _arrives(path, at_s: float = LEARN * PERIOD - 0.01):
 
 
 # ----- a bar at the seam sampled by a revolution's first and last sample ---------------------------
-@pytest.mark.xfail(strict=True, reason="review 9 finding: open")
 def test_bar_samples_a_revolution_apart_are_two_detections_each_at_its_own_time():
     """Input: lidar1's noise-free revolutions (5 Hz, 400 samples from angle 0 clockwise, 0.9 deg
     apart); the bar's axis 2 m from lidar1 at +0.45 deg, between the first and the last sample's
@@ -97,7 +95,6 @@ def _with_the_sweep(rho: float = 2.0):
     return path
 
 
-@pytest.mark.xfail(strict=True, reason="review 9 finding: open")
 def test_a_revolution_that_never_passes_the_bar_is_not_taken_to_hold_it():
     """Input: lidar1's noise-free revolutions (5 Hz, 400 samples from angle 0 clockwise); the bar 2 m
     from lidar1, moving clockwise round it at 0.3 m/s (v_max), with the sweep, and crossing lidar1's

@@ -63,6 +63,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from hilloc.config import Calibration, Hardware
 from hilloc.estimators import (
     Detection,
@@ -77,10 +79,10 @@ from hilloc.estimators import (
 )
 from hilloc.estimators.global_init import global_marker_set
 from hilloc.estimators.qrelaxed import ConstraintWindow, WindowEntry, sensor_constraint
-from hilloc.frames import LidarScan
+from hilloc.frames import LidarScan, join_sectors
 from hilloc.geometry import Arc, ConvexPolygon, Interval, bearing_range, hull_of_arcs, warm_up
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
-from hilloc.perception.sweep import SAMPLE_SPACING_RAD, SweepDetector
+from hilloc.perception.sweep import MAX_GAP_S, SAMPLE_SPACING_RAD, SweepDetector
 
 
 @dataclass(frozen=True)
@@ -223,6 +225,8 @@ class LabPipeline:
         self.too_late = 0
         self.outside_sector = 0
         self.sweep_breaks = 0  # passes cut by a break in a lidar's samples (not folded in)
+        self.unswept_scans = 0  # scans not folded in: no window of them holds a pass over the marker
+        self._previous_scans: dict[str, LidarScan] = {}  # each lidar's last scan (process), on the OptiTrack clock
         self.empty_events: list[StepStatus] = []
         #: Called with (lidar index, the batch's time, its detections with their motion slack)
         #: for every batch folded: other estimators take the same data (hilloc/live/comparison.py).
@@ -235,11 +239,15 @@ class LabPipeline:
         if scan.lidar_id not in self.lidar_index:
             raise ValueError(f"scan from unknown lidar {scan.lidar_id!r}; configured: {sorted(self.lidar_index)}")
         background = self.backgrounds[scan.lidar_id]
-        if background.scans_learned < self.background_scans:
-            background.learn(self._corrected(scan))
-            return None
         scan = self._corrected(scan)
-        detections = tuple(detect_bars(scan, background, self.detector))
+        previous, self._previous_scans[scan.lidar_id] = self._previous_scans.get(scan.lidar_id), scan
+        if background.scans_learned < self.background_scans:
+            background.learn(scan)
+            return None
+        window = self._window_with_a_pass(scan, previous)
+        if window is None:
+            self.unswept_scans += 1
+        detections = () if window is None else tuple(detect_bars(window, background, self.detector))
         if not detections and self.outlier_window is not None:
             # A scan with no candidate is a right update that says nothing: it enters the window
             # as the field, so that "the last k updates" are the last k scans (review 5). The
@@ -247,6 +255,40 @@ class LabPipeline:
             self.outlier_window.add(self.lidar_index[scan.lidar_id],
                                     WindowEntry(scan.t_end_s, scan.time_bound_s, self.field))  # fmt: skip
         return self._fold(scan.lidar_id, detections, scan.time_bound_s)
+
+    def _window_with_a_pass(self, scan: LidarScan, previous: LidarScan | None) -> LidarScan | None:
+        """The samples whose candidates hold the bar's (module doc, "Scan-wise"): the scan if the
+        sweep passed the marker's sector in it; else the scan after as much of the lidar's previous
+        scan as makes a pass (the bar at the revolution's start angle); None if not even both do."""
+        short = self._sweep_short_of_pass(scan)
+        if short <= 0.0:
+            return scan
+        if previous is None or not len(previous) or not len(scan):
+            return None
+        if float(scan.sample_times_s[0]) - float(previous.sample_times_s[-1]) >= MAX_GAP_S:
+            return None  # a break between them: the sweep is not known to be continuous
+        # The net turn from each of the previous scan's samples to the scan's first one.
+        steps = np.remainder(np.diff(np.append(previous.angles_rad, scan.angles_rad[0])) + math.pi, 2 * math.pi)
+        back = np.abs(np.cumsum((steps - math.pi)[::-1])[::-1])
+        enough = np.nonzero(back >= short + 2 * SAMPLE_SPACING_RAD + 2 * self.detector.bearing_noise_rad)[0]
+        for start in dict.fromkeys((int(enough[-1]) if enough.size else 0, 0)):
+            fields = ("angles_rad", "ranges_m", "quality", "sample_times_s")
+            tail = replace(previous, **{name: getattr(previous, name)[start:] for name in fields})
+            window = join_sectors([tail, scan])
+            if self._sweep_short_of_pass(window) <= 0.0:
+                return window
+        return None
+
+    def _sweep_short_of_pass(self, window: LidarScan) -> float:
+        """How much more sweep (radians) the window's samples need to hold a pass over the
+        marker's sector (<= 0: they hold one; inf: no sweep would)."""
+        if len(window) < 2:
+            return math.inf
+        turn = float(np.sum(np.remainder(np.diff(window.angles_rad) + math.pi, 2 * math.pi) - math.pi))
+        first_s, last_s = float(window.sample_times_s[0]), float(window.sample_times_s[-1])
+        direction = (turn > 0) - (turn < 0)
+        return self._pass_needs(window.lidar_id, float(window.angles_rad[0]), first_s, last_s, direction,
+                                window.time_bound_s) - abs(turn)  # fmt: skip
 
     def stream(self, scan: LidarScan) -> StepResult | None:
         """Fold in the next samples of a lidar (a sector of a revolution, or a whole one),
@@ -310,37 +352,49 @@ class LabPipeline:
 
     def _sector_passed(self, lidar_id: str, sweep: _Sweep) -> bool:
         """Whether the pending candidates hold every candidate of a whole pass over the
-        markers' sector (module doc): the sector, of the marker's bearings over the whole window,
-        lies between the window's first sample and the newest one, and no open cluster reaches
-        into it. A sector of the whole circle: a whole turn, plus how far the marker's bearing
-        may have turned meanwhile."""
+        markers' sector (module doc): the sweep since the window's first sample holds one
+        (``_pass_needs``), and no open cluster reaches into the sector."""
         if not sweep.pending:
             return False
         detector = sweep.detector
-        # The net turn of the sample angles since the last fold; the head's true angle at the
-        # window's first and newest samples is within the per-sample noise of theirs, so the
-        # sector is widened by twice that noise and a whole turn needs twice that noise more.
+        if any(a in self._sector(lidar_id, detector.time_s, sweep.time_bound_s, sweep.window_start_s)
+               for a in detector.open_angles):  # fmt: skip
+            return False
         swept = detector.swept_rad - sweep.window_start_rad
-        jitter = 2 * detector.config.bearing_noise_rad
+        needs = self._pass_needs(lidar_id, sweep.window_start_angle_rad, sweep.window_start_s, detector.time_s,
+                                 detector.direction, sweep.time_bound_s)  # fmt: skip
+        return swept >= needs
+
+    def _sector(self, lidar_id: str, last_s: float, time_bound_s: float, first_s: float) -> Arc:
+        """The marker's sector of the lidar (lidar frame) over the times ``first_s`` to ``last_s``:
+        the bearings of the marker at every time of the window, not only now (review 6), widened by
+        the bearing bound, a sample spacing and twice the per-sample angle noise (the head's true
+        angle at the window's first and newest samples is within that noise of theirs)."""
         k = self.lidar_index[lidar_id]
         sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
-        # The sector holds the marker's bearings over the whole window, not only now: the marker
-        # is then swept within the window however it moves (review 6).
-        grown = self._grown_markers(detector.time_s, sweep.time_bound_s, sweep.window_start_s)
+        grown = self._grown_markers(last_s, time_bound_s, first_s)
         world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
         heading = sensor.heading
-        sector = world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD + jitter)
-        if any(a in sector for a in detector.open_angles):
-            return False
+        jitter = 2 * self.detector.bearing_noise_rad
+        return world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD + jitter)
+
+    def _pass_needs(self, lidar_id: str, first_angle_rad: float, first_s: float, last_s: float, direction: int,
+                    time_bound_s: float) -> float:  # fmt: skip
+        """The net turn of the sample angles from a window's first sample (its angle and time) to
+        its newest (at ``last_s``) that holds a pass over the marker's sector: from the first sample
+        to the sector's far end in the sweep's direction; for a sector of the whole circle a whole
+        turn, twice the angle noise and how far the marker's bearing may have turned meanwhile
+        (``whole_turn_rad``); inf when the sweep's direction is not known."""
+        sector = self._sector(lidar_id, last_s, time_bound_s, first_s)
         if sector.width >= 2 * math.pi:
-            elapsed = _plus(_elapsed_at_most(detector.time_s, sweep.window_start_s), sweep.time_bound_s)
-            return swept >= whole_turn_rad(self.calibration.max_speed_mps, elapsed, self.detector.min_range_m, jitter)
-        if detector.direction == 0:
-            return False
+            elapsed = _plus(_elapsed_at_most(last_s, first_s), time_bound_s)
+            jitter = 2 * self.detector.bearing_noise_rad
+            return whole_turn_rad(self.calibration.max_speed_mps, elapsed, self.detector.min_range_m, jitter)
+        if direction == 0:
+            return math.inf
         # From the window's first sample to the sector's near end, in the sweep's direction.
-        entry_rad = sector.hi if detector.direction < 0 else sector.lo
-        ahead = ((entry_rad - sweep.window_start_angle_rad) * detector.direction) % (2 * math.pi)
-        return swept >= ahead + sector.width
+        entry_rad = sector.hi if direction < 0 else sector.lo
+        return ((entry_rad - first_angle_rad) * direction) % (2 * math.pi) + sector.width
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log

@@ -11,8 +11,12 @@ samples:
    load a stored map with ``from_ranges``).
 2. Foreground: samples nearer than every background bin within the bearing
    noise bound, by a margin.
-3. Clusters of neighbouring foreground samples, kept if no wider than a bar
-   can look under the noise bounds.
+3. Clusters of foreground samples, each within reach of the one taken before it, kept
+   if no wider than a bar can look under the noise bounds. Samples join in the order they
+   were taken, never by angle: a revolution's first and last samples are next to each other
+   in angle but a revolution apart in time, and a bar at the seam is two passes, two
+   detections each at its own time (review 9: one cluster of both had the mean time, where
+   the bar was not).
 4. Each cluster becomes a detection of the bar's *axis*: the surface samples
    are pushed back by the bar radius; its time is the mean of its own
    samples' times (never the scan's start or end).
@@ -121,15 +125,18 @@ class BackgroundModel:
 
 
 def detect_bars(scan: LidarScan, background: BackgroundModel, config: DetectorConfig) -> list[BarDetection]:
-    """Candidate detections of the bar in one scan, nearest first."""
+    """Candidate detections of the bar in one scan (its samples in the order taken), nearest first."""
     angles, ranges, times = scan.angles_rad, scan.ranges_m, scan.sample_times_s
     if len(scan) == 0:
         return []
     index = np.nonzero(foreground_mask(angles, ranges, background, config))[0]
     if index.size == 0:
         return []
-    order = index[np.argsort(angles[index])]
-    clusters = _clusters(angles[order], ranges[order], config)
+    order = index  # in the order the samples were taken
+    # The sweep's net turn up to each sample: two samples a half turn or more of sweep apart are
+    # different passes, never one cluster, however near in space (a bar at the seam, a revolution apart).
+    turn = np.concatenate(([0.0], np.cumsum(np.remainder(np.diff(angles) + math.pi, 2 * math.pi) - math.pi)))
+    clusters = _clusters(angles[order], ranges[order], turn[order], config)
     out = []
     for members in (part for c in clusters for part in _bar_parts(c, angles[order], ranges[order], config)):
         k = order[members]
@@ -156,24 +163,14 @@ def _reach(config: DetectorConfig, range_m: float) -> float:
     return 2 * config.bar_radius_m + 2 * config.range_noise_m + range_m * (2 * config.bearing_noise_rad + spacing)
 
 
-def _clusters(angles: np.ndarray, ranges: np.ndarray, config: DetectorConfig) -> list[np.ndarray]:
-    """Runs of samples (sorted by angle, wrapping at +-pi) each within reach of the next."""
-    n = len(angles)
+def _clusters(angles: np.ndarray, ranges: np.ndarray, turn: np.ndarray, config: DetectorConfig) -> list[np.ndarray]:
+    """Runs of samples (in the order taken; ``turn``: the sweep's net turn up to each) each within
+    reach of the one before and less than half a turn of sweep after it."""
     xs, ys = ranges * np.cos(angles), ranges * np.sin(angles)
-    nxt = np.roll(np.arange(n), -1)
-    gaps = np.hypot(xs[nxt] - xs, ys[nxt] - ys)
-    joined = (gaps <= np.array([_reach(config, r) for r in np.minimum(ranges, ranges[nxt])])) & (n > 1)
-    if joined.all():
-        return [np.arange(n)]
-    start = int(np.nonzero(~joined)[0][0]) + 1  # a run starts after a break
-    clusters, current = [], []
-    for step in range(n):
-        i = (start + step) % n
-        current.append(i)
-        if not joined[i]:
-            clusters.append(np.array(current))
-            current = []
-    return clusters
+    gaps = np.hypot(np.diff(xs), np.diff(ys))
+    reach = np.array([_reach(config, r) for r in np.minimum(ranges[:-1], ranges[1:])])
+    apart = (gaps > reach) | (np.abs(np.diff(turn)) >= math.pi)
+    return np.split(np.arange(len(angles)), np.nonzero(apart)[0] + 1)
 
 
 def _bar_parts(members: np.ndarray, angles: np.ndarray, ranges: np.ndarray, config: DetectorConfig) -> list[np.ndarray]:
