@@ -18,7 +18,8 @@ and one adversarial corner per run:
 
 Every fold is decided exactly (``exact_oracle.contains`` on the float vertices): a fold that is
 ok must hold the bar at its time. Prints runs, folds, unsound folds (ok and truth outside),
-empty sets, and the scan-wise figures on the same revolutions.
+empty sets, and the scan-wise figures on the same revolutions (``scan_unswept``: scans not folded
+in, no window of them holding a pass over the marker: review 9).
 """
 
 from __future__ import annotations
@@ -150,7 +151,7 @@ def one_run(run_seed, revolutions, hardware, calibration):
     scans = sorted((revolution(scene, j, k * period + OFFSETS[j], rng, hz, noise, holes)
                     for k in range(revolutions) for j in range(3)), key=lambda s: s.t_end_s)  # fmt: skip
     detector = DetectorConfig(bar_radius_m=scene.bar_radius_m, bearing_noise_rad=E_A, range_noise_m=E_R)
-    out = {"folds": 0, "unsound": 0, "empty": 0, "scan_steps": 0, "scan_unsound": 0, "scan_empty": 0}
+    out = {"folds": 0, "unsound": 0, "empty": 0, "scan_steps": 0, "scan_unsound": 0, "scan_empty": 0, "scan_unswept": 0}
     scan_wise = LabPipeline(hardware, calibration, detector)
     for scan in scans:
         r = scan_wise.process(scan)
@@ -161,6 +162,7 @@ def one_run(run_seed, revolutions, hardware, calibration):
             out["scan_empty"] += 1
         elif not contains(r.state.markers[0], scene.bar_centre(r.time_s)):
             out["scan_unsound"] += 1
+    out["scan_unswept"] = scan_wise.unswept_scans
     sector_wise = LabPipeline(hardware, calibration, detector)
     parts = []
     for s in scans:

@@ -39,17 +39,18 @@ def _pipeline(range_bound_m: float) -> LabPipeline:
                        background_scans=LEARN)  # fmt: skip
 
 
-def _unsound_steps(scene: Scene, pipeline: LabPipeline, count: int) -> list[tuple[int, float]]:
-    """(step, time) of every scan-wise step of lidar1's first ``count`` revolutions that is ok with
-    the bar outside the marker set."""
+def _scan_wise(scene: Scene, pipeline: LabPipeline, count: int) -> tuple[list[tuple[int, float]], int]:
+    """Lidar1's first ``count`` revolutions through ``process``: (step, time) of every step that is
+    ok with the bar outside the marker set, and how many steps were folded in."""
     rng = np.random.default_rng(0)
-    bad = []
+    bad, steps = [], 0
     for k in range(count):
         scan, _ = simulate_scan(scene, "lidar1", LIDAR, k * PERIOD, rng, 0.0, 0.0, rotation_hz=HZ)
         r = pipeline.process(scan)
+        steps += r is not None
         if r is not None and r.status.ok and not contains(r.state.markers[0], scene.bar_centre(r.time_s)):
             bad.append((r.step, r.time_s))
-    return bad
+    return bad, steps
 
 
 def _arrives(path, at_s: float = LEARN * PERIOD - 0.01):
@@ -78,7 +79,9 @@ def test_bar_samples_a_revolution_apart_are_two_detections_each_at_its_own_time(
     rng = np.random.default_rng(0)
     hits = simulate_scan(scene, "lidar1", LIDAR, t0, rng, 0.0, 0.0, rotation_hz=HZ)[1]
     assert np.nonzero(hits)[0].tolist() == [0, 399]  # the premise
-    assert _unsound_steps(scene, _pipeline(0.02), LEARN + 1) == []
+    pipeline = _pipeline(0.02)
+    assert _scan_wise(scene, pipeline, LEARN + 1) == ([], 1)
+    assert pipeline.unswept_scans == 0
 
 
 # ----- a bar moving with the sweep at the seam: a revolution that never passes it ------------------
@@ -108,7 +111,9 @@ def test_a_revolution_that_never_passes_the_bar_is_not_taken_to_hold_it():
     leg_at = (LIDAR.x + 1.2 * math.cos(LIDAR.heading - 1.05), LIDAR.y + 1.2 * math.sin(LIDAR.heading - 1.05))
     leg = Cylinder(0.015, _arrives(lambda t: Pose2D(*leg_at, 0.0)))
     scene = Scene(robot=_arrives(path), clutter=(leg,))
-    assert _unsound_steps(scene, _pipeline(0.05), LEARN + 4) == []
+    pipeline = _pipeline(0.05)
+    assert _scan_wise(scene, pipeline, LEARN + 4) == ([], 4)  # revolution 4 too, after 3's last samples
+    assert pipeline.unswept_scans == 0
 
 
 def test_the_seam_scene_is_what_the_docstring_says():
@@ -122,3 +127,24 @@ def test_the_seam_scene_is_what_the_docstring_says():
             for k in (LEARN, LEARN + 1)]  # fmt: skip
     assert hits[0][-1] and hits[0].sum() == 1
     assert not hits[1].any()
+
+
+def test_a_revolution_after_a_dropped_one_is_not_joined_across_the_gap():
+    """Input: the scene above, the bar and the leg put there at 0.65 s (after the learned revolutions
+    0-2), revolution 3 (the one whose last sample hits the bar) never delivered (a full reader queue),
+    then revolutions 4 and 5. Expected: revolution 4 (no sample on the bar; the marker set still the
+    field, so no single revolution holds a pass) is not folded in, as the revolution before it in the
+    pipeline (2) is not contiguous with it; revolution 5 is, after revolution 4 (its second sample hits
+    the bar); every step ok holds the bar. Kills joining across the gap: revolutions 2 and 4 look like a
+    sweep of two turns, and their only candidate is the leg."""
+    leg_at = (LIDAR.x + 1.2 * math.cos(LIDAR.heading - 1.05), LIDAR.y + 1.2 * math.sin(LIDAR.heading - 1.05))
+    leg = Cylinder(0.015, _arrives(lambda t: Pose2D(*leg_at, 0.0), 0.65))
+    scene = Scene(robot=_arrives(_with_the_sweep(), 0.65), clutter=(leg,))
+    pipeline, rng, bad, steps = _pipeline(0.05), np.random.default_rng(0), [], []
+    for k in (0, 1, 2, 4, 5):
+        scan, _ = simulate_scan(scene, "lidar1", LIDAR, k * PERIOD, rng, 0.0, 0.0, rotation_hz=HZ)
+        r = pipeline.process(scan)
+        if r is not None:
+            steps.append(k)
+            bad += [] if not r.status.ok or contains(r.state.markers[0], scene.bar_centre(r.time_s)) else [k]
+    assert (steps, bad, pipeline.unswept_scans) == ([5], [], 1)

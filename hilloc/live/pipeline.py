@@ -7,6 +7,15 @@ Time is the detections' own time, never when the loop ran: the sets are updated 
 newest detection's time, and each older detection of the same scan enters with its bounds
 widened by how far the marker may have moved since (v_max times the gap).
 
+"The bar is among the candidates" is assumed of a window of samples only when the sweep passed
+the marker's sector in it (the test ``stream`` uses, below): a revolution does not always pass
+the bar. At the revolution's start angle a bar moving with the sweep is passed later each turn,
+and a revolution can begin just after one pass and end just before the next (review 9: the
+previous revolution's last sample and the next one's first hit it, none of its own; a chair leg
+was its only candidate). So when the marker's sector is not inside the scan's sweep, the scan is
+taken after as much of the lidar's previous scan as makes a pass (contiguous with it: no gap of
+``MAX_GAP_S``); when not even both make one, the scan is not folded in (``unswept_scans``).
+
 Out-of-order detections are the rule, not the exception: a lidar's scan completes up to a
 revolution after the bar was seen, so a detection from one lidar is often older than the
 last one folded in from another. Such a *late* detection (by ``lag`` seconds) is folded in
