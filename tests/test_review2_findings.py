@@ -145,7 +145,9 @@ def test_a_scan_detection_time_is_more_than_half_an_ulp_from_its_samples_mean():
     config = DetectorConfig()
     n = 720
     angles = np.array([math.remainder(-2 * math.pi * k / n, 2 * math.pi) for k in range(n)])
-    bar = np.abs(angles) < 0.1
+    # 174 samples in: one pass (at angle 0 the bar is two, a revolution apart: review 9), and a float
+    # mean of the times 0.87 ulp off (review 9 re-checked that numpy's mean fails here).
+    bar = np.abs(angles + 2 * math.pi * 174 / n) < 0.1
 
     def scan(t0, with_bar):
         times = t0 + 500e-6 * np.arange(n)
@@ -201,7 +203,17 @@ def test_pipeline_loses_the_marker_when_scan_times_are_float_means():
     for k in range(10):
         for lidar in ("lidar1", "lidar2"):
             pipeline.process(_bar_scan(lidar, 100.0 + k, False, bar, angles))
-    seen = pipeline.process(first_scan)
+    # Since review 9 the bar's samples here (both ends of a revolution) are two passes, and ``process``
+    # takes no lone revolution while the marker set is the field: the scans' detections, as detect_bars
+    # dated them when this was found (one cluster, its time the exact mean), are folded as a log.
+    def folded(scan):
+        a, k = scan.angles_rad[bar], int(bar.sum())
+        bearing = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
+        time_s = math.fsum(scan.sample_times_s[bar].tolist()) / k
+        detection = BarDetection(scan.lidar_id, bearing, float(np.median(scan.ranges_m[bar])) + 0.02, time_s, k)
+        return pipeline.fold(scan.lidar_id, [detection])
+
+    seen = folded(first_scan)
     (detection,) = seen.detections
     assert seen.status.ok
     # Where lidar 1 (noise-free, at the origin, heading 0) saw the marker, and where it is now.
@@ -209,7 +221,7 @@ def test_pipeline_loses_the_marker_when_scan_times_are_float_means():
     step_m = moved * (1 - mp.mpf(1e-12))
     now = tuple(float(c + step_m * f(mp.pi / 8)) for c, f in zip(start, (mp.cos, mp.sin), strict=True))
     assert mp.sqrt((mp.mpf(now[0]) - start[0]) ** 2 + (mp.mpf(now[1]) - start[1]) ** 2) <= moved
-    step = pipeline.process(second_scan)
+    step = folded(second_scan)
     (late,) = step.detections
     dx, dy = mp.mpf(now[0]) - mp.mpf(second.x_m), mp.mpf(now[1]) - mp.mpf(second.y_m)
     assert abs(mp.atan2(dy, dx) - mp.mpf(late.bearing_rad)) <= 0.05
