@@ -69,7 +69,7 @@ last scan but one allows (Kieffer et al. 2000's q-relaxed set inversion,
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -157,6 +157,77 @@ def whole_turn_rad(v_max_mps: float, elapsed_s: float, min_range_m: float, jitte
 def _plus(gap_s: float, bound_s: float) -> float:
     """gap + bound, rounded up (the gap itself when there is no bound)."""
     return math.nextafter(gap_s + bound_s, math.inf) if bound_s > 0 else gap_s
+
+
+def markers_sector(sensor: SensorState, bearing_bound_rad: float, grown: Sequence[ConvexPolygon],
+                   bearing_noise_rad: float) -> Arc:  # fmt: skip
+    """The markers' sector of a lidar (lidar frame): the bearings from its position set to the
+    marker sets ``grown`` to hold the markers at every time of a window (review 6), less its
+    heading arc, widened by the bearing bound, a sample spacing and twice the per-sample angle
+    noise (the head's true angle at the window's first and newest samples is within that noise
+    of theirs)."""
+    world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
+    heading = sensor.heading
+    return world.shift(Interval(-heading.hi, -heading.lo)).widen(bearing_bound_rad + SAMPLE_SPACING_RAD
+                                                                  + 2 * bearing_noise_rad)  # fmt: skip
+
+
+def turn_for_a_pass(sector: Arc, first_angle_rad: float, direction: int, elapsed_s: float, v_max_mps: float,
+                    detector: DetectorConfig) -> float:  # fmt: skip
+    """The net turn of the sample angles from a window's first sample (at ``first_angle_rad``,
+    ``elapsed_s`` before its newest) that holds a pass over ``sector``: to the sector's far end in
+    the sweep's direction; for a sector of the whole circle a whole turn, twice the angle noise
+    and how far a marker's bearing may have turned meanwhile (``whole_turn_rad``); inf when the
+    sweep's direction is not known."""
+    if sector.width >= 2 * math.pi:
+        return whole_turn_rad(v_max_mps, elapsed_s, detector.min_range_m, 2 * detector.bearing_noise_rad)
+    if direction == 0:
+        return math.inf
+    # From the window's first sample to the sector's near end, in the sweep's direction.
+    entry_rad = sector.hi if direction < 0 else sector.lo
+    return ((entry_rad - first_angle_rad) * direction) % (2 * math.pi) + sector.width
+
+
+#: ``pass_needs(lidar_id, first angle, first time, newest time, sweep direction, clock bound)``:
+#: the net turn a window of samples needs to hold a pass over the markers' sector.
+PassNeeds = Callable[[str, float, float, float, int, float], float]
+
+
+def window_with_a_pass(scan: LidarScan, previous: LidarScan | None, pass_needs: PassNeeds,
+                       bearing_noise_rad: float) -> LidarScan | None:  # fmt: skip
+    """The samples whose candidates hold the bars' (module doc, "Scan-wise"): the scan if the
+    sweep passed the markers' sector in it; else the scan after as much of the lidar's previous
+    scan as makes a pass (a bar at the revolution's start angle); None if not even both do."""
+    short = sweep_short_of_pass(scan, pass_needs)
+    if short <= 0.0:
+        return scan
+    if previous is None or not len(previous) or not len(scan):
+        return None
+    if float(scan.sample_times_s[0]) - float(previous.sample_times_s[-1]) >= MAX_GAP_S:
+        return None  # a break between them: the sweep is not known to be continuous
+    # The net turn from each of the previous scan's samples to the scan's first one.
+    steps = np.remainder(np.diff(np.append(previous.angles_rad, scan.angles_rad[0])) + math.pi, 2 * math.pi)
+    back = np.abs(np.cumsum((steps - math.pi)[::-1])[::-1])
+    enough = np.nonzero(back >= short + 2 * SAMPLE_SPACING_RAD + 2 * bearing_noise_rad)[0]
+    for start in dict.fromkeys((int(enough[-1]) if enough.size else 0, 0)):
+        fields = ("angles_rad", "ranges_m", "quality", "sample_times_s")
+        tail = replace(previous, **{name: getattr(previous, name)[start:] for name in fields})
+        window = join_sectors([tail, scan])
+        if sweep_short_of_pass(window, pass_needs) <= 0.0:
+            return window
+    return None
+
+
+def sweep_short_of_pass(window: LidarScan, pass_needs: PassNeeds) -> float:
+    """How much more sweep (radians) the window's samples need to hold a pass over the
+    markers' sector (<= 0: they hold one; inf: no sweep would)."""
+    if len(window) < 2:
+        return math.inf
+    turn = float(np.sum(np.remainder(np.diff(window.angles_rad) + math.pi, 2 * math.pi) - math.pi))
+    first_s, last_s = float(window.sample_times_s[0]), float(window.sample_times_s[-1])
+    direction = (turn > 0) - (turn < 0)
+    return pass_needs(window.lidar_id, float(window.angles_rad[0]), first_s, last_s, direction,
+                      window.time_bound_s) - abs(turn)  # fmt: skip
 
 
 #: Samples between two looks for a completed pass in a streamed scan (a few degrees of sweep).
@@ -257,7 +328,7 @@ class LabPipeline:
         if background.scans_learned < self.background_scans:
             background.learn(scan)
             return None
-        window = self._window_with_a_pass(scan, previous)
+        window = window_with_a_pass(scan, previous, self._pass_needs, self.detector.bearing_noise_rad)
         if window is None:
             self.unswept_scans += 1
         detections = () if window is None else tuple(detect_bars(window, background, self.detector))
@@ -268,40 +339,6 @@ class LabPipeline:
             self.outlier_window.add(self.lidar_index[scan.lidar_id],
                                     WindowEntry(scan.t_end_s, scan.time_bound_s, self.field))  # fmt: skip
         return self._fold(scan.lidar_id, detections, scan.time_bound_s)
-
-    def _window_with_a_pass(self, scan: LidarScan, previous: LidarScan | None) -> LidarScan | None:
-        """The samples whose candidates hold the bar's (module doc, "Scan-wise"): the scan if the
-        sweep passed the marker's sector in it; else the scan after as much of the lidar's previous
-        scan as makes a pass (the bar at the revolution's start angle); None if not even both do."""
-        short = self._sweep_short_of_pass(scan)
-        if short <= 0.0:
-            return scan
-        if previous is None or not len(previous) or not len(scan):
-            return None
-        if float(scan.sample_times_s[0]) - float(previous.sample_times_s[-1]) >= MAX_GAP_S:
-            return None  # a break between them: the sweep is not known to be continuous
-        # The net turn from each of the previous scan's samples to the scan's first one.
-        steps = np.remainder(np.diff(np.append(previous.angles_rad, scan.angles_rad[0])) + math.pi, 2 * math.pi)
-        back = np.abs(np.cumsum((steps - math.pi)[::-1])[::-1])
-        enough = np.nonzero(back >= short + 2 * SAMPLE_SPACING_RAD + 2 * self.detector.bearing_noise_rad)[0]
-        for start in dict.fromkeys((int(enough[-1]) if enough.size else 0, 0)):
-            fields = ("angles_rad", "ranges_m", "quality", "sample_times_s")
-            tail = replace(previous, **{name: getattr(previous, name)[start:] for name in fields})
-            window = join_sectors([tail, scan])
-            if self._sweep_short_of_pass(window) <= 0.0:
-                return window
-        return None
-
-    def _sweep_short_of_pass(self, window: LidarScan) -> float:
-        """How much more sweep (radians) the window's samples need to hold a pass over the
-        marker's sector (<= 0: they hold one; inf: no sweep would)."""
-        if len(window) < 2:
-            return math.inf
-        turn = float(np.sum(np.remainder(np.diff(window.angles_rad) + math.pi, 2 * math.pi) - math.pi))
-        first_s, last_s = float(window.sample_times_s[0]), float(window.sample_times_s[-1])
-        direction = (turn > 0) - (turn < 0)
-        return self._pass_needs(window.lidar_id, float(window.angles_rad[0]), first_s, last_s, direction,
-                                window.time_bound_s) - abs(turn)  # fmt: skip
 
     def stream(self, scan: LidarScan) -> StepResult | None:
         """Fold in the next samples of a lidar (a sector of a revolution, or a whole one),
@@ -389,35 +426,18 @@ class LabPipeline:
         return swept >= needs
 
     def _sector(self, lidar_id: str, last_s: float, time_bound_s: float, first_s: float) -> Arc:
-        """The marker's sector of the lidar (lidar frame) over the times ``first_s`` to ``last_s``:
-        the bearings of the marker at every time of the window, not only now (review 6), widened by
-        the bearing bound, a sample spacing and twice the per-sample angle noise (the head's true
-        angle at the window's first and newest samples is within that noise of theirs)."""
+        """The marker's sector of the lidar over the times ``first_s`` to ``last_s``."""
         k = self.lidar_index[lidar_id]
-        sensor, e_a = self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad
-        grown = self._grown_markers(last_s, time_bound_s, first_s)
-        world = hull_of_arcs([bearing_range(sensor.position, p) for p in grown])
-        heading = sensor.heading
-        jitter = 2 * self.detector.bearing_noise_rad
-        return world.shift(Interval(-heading.hi, -heading.lo)).widen(e_a + SAMPLE_SPACING_RAD + jitter)
+        return markers_sector(self.localizer.state.sensors[k], self.localizer.models[k].bearing_bound_rad,
+                              self._grown_markers(last_s, time_bound_s, first_s), self.detector.bearing_noise_rad)
 
     def _pass_needs(self, lidar_id: str, first_angle_rad: float, first_s: float, last_s: float, direction: int,
                     time_bound_s: float) -> float:  # fmt: skip
-        """The net turn of the sample angles from a window's first sample (its angle and time) to
-        its newest (at ``last_s``) that holds a pass over the marker's sector: from the first sample
-        to the sector's far end in the sweep's direction; for a sector of the whole circle a whole
-        turn, twice the angle noise and how far the marker's bearing may have turned meanwhile
-        (``whole_turn_rad``); inf when the sweep's direction is not known."""
+        """``pass_needs`` (``PassNeeds``) over this robot's marker sets."""
         sector = self._sector(lidar_id, last_s, time_bound_s, first_s)
-        if sector.width >= 2 * math.pi:
-            elapsed = _plus(_elapsed_at_most(last_s, first_s), time_bound_s)
-            jitter = 2 * self.detector.bearing_noise_rad
-            return whole_turn_rad(self.calibration.max_speed_mps, elapsed, self.detector.min_range_m, jitter)
-        if direction == 0:
-            return math.inf
-        # From the window's first sample to the sector's near end, in the sweep's direction.
-        entry_rad = sector.hi if direction < 0 else sector.lo
-        return ((entry_rad - first_angle_rad) * direction) % (2 * math.pi) + sector.width
+        elapsed = _plus(_elapsed_at_most(last_s, first_s), time_bound_s)
+        return turn_for_a_pass(sector, first_angle_rad, direction, elapsed, self.calibration.max_speed_mps,
+                               self.detector)  # fmt: skip
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> StepResult | None:
         """Fold one lidar's detections (times on the lidar's clock, as a detection-only log
