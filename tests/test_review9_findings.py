@@ -28,15 +28,15 @@ LIDAR = lab.LIDAR_POSES[0]
 LEARN = 3  # background revolutions (no bar, no leg) before the robot arrives
 
 
-def _pipeline(range_bound_m: float) -> LabPipeline:
+def _pipeline(range_bound_m: float, kind=LabPipeline):
     hardware = load_hardware("hardware/lab.toml")
     calibration = load_calibration("calibration/lab.toml", hardware)
     lidars = tuple(replace(c, bearing_bound_rad=math.radians(4.0), range_bound_m=range_bound_m,
                            position_uncertainty_m=0.0, heading_uncertainty_rad=0.0)
                    for c in calibration.lidars)  # fmt: skip
     detector = DetectorConfig(bar_radius_m=0.02, bearing_noise_rad=math.radians(1.0), range_noise_m=0.02)
-    return LabPipeline(hardware, replace(calibration, max_speed_mps=V_MAX, lidars=lidars), detector,
-                       background_scans=LEARN)  # fmt: skip
+    return kind(hardware, replace(calibration, max_speed_mps=V_MAX, lidars=lidars), detector,
+                background_scans=LEARN)  # fmt: skip
 
 
 def _scan_wise(scene: Scene, pipeline: LabPipeline, count: int) -> tuple[list[tuple[int, float]], int]:
@@ -114,6 +114,26 @@ def test_a_revolution_that_never_passes_the_bar_is_not_taken_to_hold_it():
     pipeline = _pipeline(0.05)
     assert _scan_wise(scene, pipeline, LEARN + 4) == ([], 4)  # revolution 4 too, after 3's last samples
     assert pipeline.unswept_scans == 0
+
+
+def test_the_several_robot_pipeline_does_not_take_an_unswept_revolution_to_hold_the_bar():
+    """The same input through ``MultiRobotPipeline`` (one robot, whole revolutions scan-wise):
+    before it took the pass test of ``LabPipeline.process``, revolution 4's leg was taken for the
+    bar there too and the robot's set lost it."""
+    from hilloc.live.multi_robot import MultiRobotPipeline
+
+    path = _with_the_sweep()
+    leg_at = (LIDAR.x + 1.2 * math.cos(LIDAR.heading - 1.05), LIDAR.y + 1.2 * math.sin(LIDAR.heading - 1.05))
+    scene = Scene(robot=_arrives(path), clutter=(Cylinder(0.015, _arrives(lambda t: Pose2D(*leg_at, 0.0))),))
+    pipeline = _pipeline(0.05, MultiRobotPipeline)
+    rng = np.random.default_rng(0)
+    steps = 0
+    for k in range(LEARN + 4):
+        r = pipeline.process(simulate_scan(scene, "lidar1", LIDAR, k * PERIOD, rng, 0.0, 0.0, rotation_hz=HZ)[0])
+        if r is not None:
+            steps += 1
+            assert not r.status.ok or contains(r.state.markers[0], scene.bar_centre(r.time_s)), r.step
+    assert steps == 4 and pipeline.unswept_scans == 0
 
 
 def test_the_seam_scene_is_what_the_docstring_says():

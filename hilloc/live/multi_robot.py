@@ -17,12 +17,20 @@ from dataclasses import dataclass, field, replace
 import rerun as rr
 
 from hilloc.config import Calibration, Hardware, RobotHardware
-from hilloc.estimators import SensorModel, SensorState
+from hilloc.estimators import OmnidirectionalMotion, SensorModel, SensorState
 from hilloc.estimators.multi_robot import Body, MultiRobotState, MultiRobotStatus, MultiRobotTracker
 from hilloc.evaluation.truth import INSIDE, OUTSIDE, GroundTruth, judge
 from hilloc.frames import LidarScan, MocapFrame, join_sectors
-from hilloc.geometry import Arc, ConvexPolygon, warm_up
-from hilloc.live.pipeline import _elapsed_at_most, _moved_at_most, _plus, fold_late
+from hilloc.geometry import FULL_CIRCLE, Arc, ConvexPolygon, warm_up
+from hilloc.live.pipeline import (
+    _elapsed_at_most,
+    _moved_at_most,
+    _plus,
+    fold_late,
+    markers_sector,
+    turn_for_a_pass,
+    window_with_a_pass,
+)
 from hilloc.live.rerun_sink import _circle, _loop
 from hilloc.live.service import Session, Summary
 from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig, detect_bars
@@ -97,6 +105,9 @@ class MultiRobotPipeline:
             models.append(SensorModel(c.bearing_bound_rad, c.range_bound_m, clutter=True, all_markers_detected=True))
         self.bodies = [Body(r.name, r.max_speed_mps or calibration.max_speed_mps, r.radius_m) for r in self.robots]
         self.v_max = max(b.max_speed_mps for b in self.bodies)
+        self._motions = tuple(OmnidirectionalMotion(b.max_speed_mps) for b in self.bodies)
+        self._previous_scans: dict[str, LidarScan] = {}  # each lidar's last scan, on the OptiTrack clock
+        self.unswept_scans = 0  # scans not folded in: no window of them holds a pass over every bar
         self.tracker = MultiRobotTracker(self.starts, self.bodies, sensors, models)
         self.time_s: float | None = None
         self.steps = 0
@@ -123,10 +134,33 @@ class MultiRobotPipeline:
             scan = replace(scan, t_start_s=scan.t_start_s - offset, t_end_s=scan.t_end_s - offset,
                            sample_times_s=scan.sample_times_s - offset)  # fmt: skip
         background = self.backgrounds[scan.lidar_id]
+        previous, self._previous_scans[scan.lidar_id] = self._previous_scans.get(scan.lidar_id), scan
         if background.scans_learned < self.background_scans:
             background.learn(scan)
             return None
-        return self._fold(scan.lidar_id, tuple(detect_bars(scan, background, self.detector)), scan.time_bound_s)
+        # As LabPipeline.process: only samples that hold a pass over every bar's sector (the
+        # scan, or the scan after the previous one's tail; review 9), else nothing is folded in.
+        window = window_with_a_pass(scan, previous, self._pass_needs, self.detector.bearing_noise_rad)
+        if window is None:
+            self.unswept_scans += 1
+            return None
+        return self._fold(scan.lidar_id, tuple(detect_bars(window, background, self.detector)), scan.time_bound_s)
+
+    def _pass_needs(self, lidar_id: str, first_angle_rad: float, first_s: float, last_s: float, direction: int,
+                    time_bound_s: float) -> float:  # fmt: skip
+        """``pipeline.PassNeeds`` over every robot's bar: the sector of all their sets, each grown
+        by its own v_max to hold its bar at every time of the window."""
+        markers = self.tracker.state.markers
+        if self.time_s is not None:
+            gap = max(_elapsed_at_most(max(t, self.time_s), min(t, self.time_s)) for t in (first_s, last_s))
+            gap = _plus(gap, time_bound_s)
+            markers = tuple(m.propagate((p,), FULL_CIRCLE, gap)[0][0]
+                            for m, p in zip(self._motions, markers, strict=True))  # fmt: skip
+        k = self.lidar_index[lidar_id]
+        sector = markers_sector(self.tracker.sensors[k], self.tracker.models[k].bearing_bound_rad, markers,
+                                self.detector.bearing_noise_rad)  # fmt: skip
+        elapsed = _plus(_elapsed_at_most(last_s, first_s), time_bound_s)
+        return turn_for_a_pass(sector, first_angle_rad, direction, elapsed, self.v_max, self.detector)
 
     def fold(self, lidar_id: str, detections: list[BarDetection]) -> MultiStepResult | None:
         """Detections on the lidar's clock (a detection-only log)."""
