@@ -43,7 +43,9 @@ provably clutter and dropped (counted as ``outside_sector``). The kept ones are 
 together, each at its own time, once the window (the samples since the last fold) holds a
 pass: the sector, taken of the marker set grown to hold the marker at every time of the
 window, lies between the window's first sample and its newest one in the sweep's direction,
-and no open cluster reaches into it. Then the sweep's bearing minus the marker's went from
+and no open cluster reaches into it (looked for every ``PASS_CHECK_SAMPLES`` samples of a
+streamed chunk, not only at its end: a chunk ending near the bar's bearing, as whole revolutions
+do, can hold the bar's next cluster open there at every end). Then the sweep's bearing minus the marker's went from
 <= 0 to >= 0 within the window, so the beam met the bar in it, however the bar moved (a
 sector of the marker's bearings *now* only, or "a whole turn wherever the sector is", lets a
 marker moving with the sweep stay ahead of it: review 6). A sector of the whole circle (the
