@@ -34,13 +34,14 @@ SCOPES = {
         # The compiled kernels are not mutated in place (mutmut's trampolines do not compile
         # under numba); the bit-for-bit tests of test_kernels.py see their reference twins'.
         "mutate": ["hilloc/geometry/arc.py", "hilloc/geometry/interval.py", "hilloc/geometry/polygon.py",
-                   "hilloc/geometry/predicates.py", "hilloc/live/pipeline.py"],
+                   "hilloc/geometry/predicates.py", "hilloc/live/pipeline.py", "hilloc/perception/sweep.py"],
         "tests": ["tests/test_mutants.py", "tests/test_interval.py", "tests/test_arc.py", "tests/test_polygon.py",
                   "tests/test_kernels.py", "tests/test_predicates.py", "tests/test_soundness.py",
                   "tests/test_pipeline.py", "tests/test_streaming.py", "tests/test_qrelaxed_window.py",
                   "tests/test_review_findings.py",
                   "tests/test_review2_findings.py", "tests/test_review3_findings.py",
-                  "tests/test_review4_findings.py"],
+                  "tests/test_review4_findings.py", "tests/test_review6_findings.py",
+                  "tests/test_review9_findings.py"],
     },
     "estimators": {
         "mutate": ["hilloc/estimators/set_theoretic.py", "hilloc/estimators/motion.py",

@@ -38,10 +38,12 @@ from hilloc.geometry.arc import hull_of_arcs
 from hilloc.geometry.polygon import _convex_or_hull
 from hilloc.geometry.predicates import cross_sign, orient
 from hilloc.live.pipeline import LabPipeline
-from hilloc.perception.bar_detector import BarDetection, DetectorConfig
+from hilloc.perception.bar_detector import BackgroundModel, BarDetection, DetectorConfig
+from hilloc.perception.sweep import SweepDetector
 from hilloc.simulation import lab
 from hilloc.simulation.scans import simulate_scan
-from hilloc.simulation.scene import Scene
+from hilloc.simulation.scene import Scene, chair_leg
+from hilloc.simulation.world import Pose2D
 
 import exact_oracle as exact
 
@@ -583,3 +585,31 @@ def test_the_sector_gate_grows_the_sets_by_a_remote_clock_bound():
     assert not pipeline._may_be_marker("lidar1", detection)  # a local lidar: provably not the marker
     pipeline._sweeps["lidar1"].time_bound_s = 10.0
     assert pipeline._may_be_marker("lidar1", detection)
+
+
+# ----- the streaming detector -----------------------------------------------------------------------
+def test_objects_side_by_side_across_the_beam_are_two_candidates():
+    """Kills ``math.hypot(dx, )`` in ``SweepDetector._joins`` (the gap between two samples taken
+    along x only): lidar1 sees the bar 1 m away straight along its local y axis and a chair leg
+    1.5 m away 2 deg further round, where both samples' x in the lidar frame is nearly 0. They are
+    half a metre apart: two candidates, the bar's within its bounds, not one cluster of both."""
+    pose = lab.LIDAR_POSES[0]
+    ahead = pose.heading + math.pi / 2
+
+    def at(r, bearing):
+        return pose.x + r * math.cos(bearing), pose.y + r * math.sin(bearing)
+
+    bar, leg = at(1.0, ahead), at(1.5, ahead + math.radians(3.0))
+    scene = Scene(robot=lambda t: Pose2D(*bar, 0.0), clutter=(chair_leg(leg),))
+    empty = Scene(robot=lambda t: Pose2D(50.0, 50.0, 0.0))
+    config = DetectorConfig(bar_radius_m=0.02, bearing_noise_rad=0.0, range_noise_m=0.0)
+    background = BackgroundModel(config.bins)
+    rng = np.random.default_rng(0)
+    for k in range(3):
+        background.learn(simulate_scan(empty, "lidar1", pose, k / 5.5, rng)[0])
+    detector = SweepDetector("lidar1", background, config)
+    found = detector.feed(simulate_scan(scene, "lidar1", pose, 3 / 5.5, rng)[0])
+    found += detector.feed(simulate_scan(scene, "lidar1", pose, 4 / 5.5, rng)[0])
+    near_bar = [d for d in found if abs(d.range_m - 1.0) < 0.05 and abs(math.remainder(d.bearing_rad - math.pi / 2,
+                                                                                         2 * math.pi)) < 0.03]
+    assert near_bar and all(abs(d.range_m - 1.0) < 0.05 or abs(d.range_m - 1.5) < 0.05 for d in found), found

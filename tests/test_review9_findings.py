@@ -168,3 +168,22 @@ def test_a_revolution_after_a_dropped_one_is_not_joined_across_the_gap():
             steps.append(k)
             bad += [] if not r.status.ok or contains(r.state.markers[0], scene.bar_centre(r.time_s)) else [k]
     assert (steps, bad, pipeline.unswept_scans) == ([5], [], 1)
+
+
+def test_the_previous_scan_lends_only_the_tail_a_pass_needs():
+    """Kills ``[::+1]`` / ``[::-2]`` for the net turn back from the scan's start in
+    ``window_with_a_pass`` (sound either way, the window being checked, but the whole previous
+    scan taken): at the seam (revolution 4 above, the set small after three folds) the window is
+    the scan after a short tail of the previous one, under a tenth of it."""
+    from hilloc.live.pipeline import window_with_a_pass
+
+    scene = Scene(robot=_arrives(_with_the_sweep()))
+    pipeline = _pipeline(0.05)
+    rng = np.random.default_rng(0)
+    scans = [simulate_scan(scene, "lidar1", LIDAR, k * PERIOD, rng, 0.0, 0.0, rotation_hz=HZ)[0]
+             for k in range(LEARN + 4)]  # fmt: skip
+    for scan in scans[:-1]:
+        pipeline.process(scan)
+    previous, scan = (pipeline._corrected(s) for s in scans[-2:])
+    window = window_with_a_pass(scan, previous, pipeline._pass_needs, pipeline.detector.bearing_noise_rad)
+    assert window is not None and 0 < len(window) - len(scan) < len(previous) / 10, (len(window), len(scan))

@@ -107,7 +107,7 @@ class SweepDetector:
     def _feed(self, angles: list[float], ranges: list[float], times: list[float], foreground: list[bool]):
         closed: list[BarDetection] = []
         for a, r, t, fg in zip(angles, ranges, times, foreground, strict=True):
-            if self.time_s is not None and t - self.time_s > MAX_GAP_S:
+            if self.time_s is not None and t - self.time_s >= MAX_GAP_S:
                 self._open, closed, self.angle_rad = [], [], None
                 self.restarts += 1
                 self.restarted_at_rad, self.restarted_at_s, self.restarted_at_angle_rad = self.swept_rad, t, a
