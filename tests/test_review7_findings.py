@@ -212,3 +212,37 @@ def test_the_drift_used_is_at_least_the_drift_bound(ppm):
     from hilloc.transport.clock import ClockOffset
 
     assert F(ClockOffset(ppm).drift) >= F(ppm) / 10**6
+
+
+def test_a_service_that_did_not_run_its_reader_does_not_report_the_node_gone():
+    """A node publishing at 20 Hz; the service's reader loop does not run for 2 s (a loaded or
+    paused host: here its clock jumps 2 s while the node is quiet for 0.2 s). That is not the
+    node falling silent for the 1-s node timeout: no disconnect (found by the flaky-test audit
+    under SIGSTOP/SIGCONT: healthy nodes reported gone). A node that really stops is still
+    reported gone."""
+    jump = [0.0]
+    session = SilentSession()
+    reader = RemoteReader(session, TransportConfig("lab", (), ()), "lidar", "lidar1",
+                          clock=lambda: time.monotonic() + jump[0]).start()  # fmt: skip
+    key = keys.scan_key("lab", "lidar1")
+
+    def publish(seconds: float) -> None:
+        for _ in range(int(seconds / 0.05)):
+            session.subscribers[key](FakeSample(b"{}", b"no-clock"))
+            time.sleep(0.05)
+
+    try:
+        deadline = time.monotonic() + 5
+        while key not in session.subscribers:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        publish(0.5)
+        time.sleep(0.1)
+        jump[0] = 2.0  # the loop's next turn comes 2 s after its last
+        time.sleep(0.1)
+        publish(0.5)
+        assert reader.health().connected and reader.health().disconnects == 0, reader.health()
+        time.sleep(1.5)  # now the node is silent
+        assert reader.health().disconnects == 1, reader.health()
+    finally:
+        reader.stop()

@@ -36,6 +36,10 @@ from hilloc.perception.bar_detector import BarDetection
 from hilloc.transport import keys
 from hilloc.transport.clock import ClockExchange, ClockOffset
 
+#: A gap this long (s) in the read loop's own turns is the service not running it (a loaded or
+#: paused host), not the node falling silent (as ``hilloc.devices.natnet.reader.STALLED_S``).
+STALLED_S = 0.25
+
 
 @dataclass(frozen=True)
 class RemoteHealth:
@@ -111,23 +115,31 @@ class RemoteReader(DeviceReader):
                 subscriber.undeclare()
 
     def _read(self) -> None:
-        last_sample = self.clock()
+        last_sample = last_turn = self.clock()
         last_sync = -math.inf
         connected = False
         while not self._stop.is_set():
             now = self.clock()
+            if now - last_turn > STALLED_S:
+                # This loop did not run (a loaded or paused service), the node's samples may be
+                # waiting in the inbox: its silence is counted from here, not from before.
+                last_sample = now
             if now - last_sync >= self.transport.clock_sync_interval_s:
                 last_sync = now
-                self._synchronize()
+                self._synchronize()  # its own wait (a query's timeout) is not a stall
+            waiting_from = self.clock()
             try:
                 detections, payload, clock_id = self._inbox.get(timeout=0.05)
             except queue.Empty:
-                if connected and self.clock() - last_sample > self.transport.node_timeout_s:
+                last_turn = self.clock()
+                if last_turn - waiting_from > 0.05 + STALLED_S:
+                    last_sample = last_turn  # the wait itself stalled
+                if connected and last_turn - last_sample > self.transport.node_timeout_s:
                     connected = False
                     self._count(connected=False, disconnects=1, timeouts=1,
                                 last_error=f"{self.key}: no sample for {self.transport.node_timeout_s} s")  # fmt: skip
                 continue
-            last_sample = self.clock()
+            last_sample = last_turn = self.clock()
             if not connected:
                 connected = True
                 self._count(connected=True, connects=1)
