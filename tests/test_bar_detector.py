@@ -122,11 +122,11 @@ def test_wide_objects_are_not_bars():
 def test_through_the_real_reader_and_emulator():
     """Device bytes -> reader -> detector: every scan after learning holds the bar's detection,
     within the bounds, stamped with the time of its own samples."""
-    start = time.monotonic()
     inner = Scene()
+    appears = [math.inf]  # the robot enters 0.2 s after the third scan came (however long the start took)
 
-    def robot(t):  # out of the room for the first 1.3 s, while the background is learned
-        return inner.robot(t) if t > start + 1.3 else Pose2D(99.0, 99.0, 0.0)
+    def robot(t):  # out of the room until then, while the background is learned
+        return inner.robot(t) if t > appears[0] else Pose2D(99.0, 99.0, 0.0)
 
     scene = Scene(robot=robot, bar_radius_m=inner.bar_radius_m)
     pose = lab.LIDAR_POSES[1]
@@ -137,20 +137,24 @@ def test_through_the_real_reader_and_emulator():
     background = BackgroundModel(config.bins)
     scans = []
     try:
-        deadline = time.monotonic() + 8.0
+        deadline = time.monotonic() + 20.0
         while len(scans) < 12 and time.monotonic() < deadline:
             with contextlib.suppress(queue.Empty):
                 scans.append(reader.frames.get(timeout=0.5))
+                if len(scans) == 3:
+                    appears[0] = scans[-1].t_end_s + 0.2
     finally:
         reader.stop()
         emulator.close()
     assert len(scans) == 12
     # The emulator's clock is time.monotonic, like the reader's: scene time = host time.
     for s in scans:
-        if s.t_end_s < start + 1.2:
+        if s.t_end_s < appears[0] - 0.1:
             background.learn(s)
     assert background.scans_learned >= 3
-    for s in [s for s in scans if s.t_start_s > start + 1.4]:
+    checked = [s for s in scans if s.t_start_s > appears[0] + 0.1]
+    assert len(checked) >= 6
+    for s in checked:
         # Reader timestamps lag the emulator's send time by the transfer and, on a loaded
         # machine, by scheduling: allow up to 50 ms (5 mm of robot motion).
         found = matching(detect_bars(s, background, config), scene, pose, lag_s=0.05)
