@@ -7,8 +7,12 @@ at least 5000 examples with fresh seeds::
 """
 
 import os
+from dataclasses import replace
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+from hilloc.config import load_calibration, load_hardware
 
 settings.register_profile(
     "ci",
@@ -25,3 +29,15 @@ settings.register_profile(
     print_blob=True,
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.fixture(scope="module")
+def lab_files():
+    """The lab's hardware and calibration files, every lidar with the tests' noise bounds
+    (``test_pipeline.BEARING_BOUND``, ``RANGE_BOUND``)."""
+    from test_pipeline import BEARING_BOUND, RANGE_BOUND
+
+    hardware = load_hardware("hardware/lab.toml")
+    calibration = load_calibration("calibration/lab.toml", hardware)
+    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
+    return hardware, replace(calibration, lidars=bounds)

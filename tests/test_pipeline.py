@@ -7,7 +7,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hilloc.config import load_calibration, load_hardware
 from hilloc.evaluation.containment import containment
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import DetectorConfig
@@ -19,14 +18,6 @@ E_A, E_R = math.radians(1.0), 0.02  # per-sample lidar noise of the simulation
 # Detection-level bounds the estimator is given: noise plus what the bar's radius adds
 # (e_a + asin(R / (D - R)) <= 4 deg for D >= 0.35 m; e_r + R = 0.04 m, rounded up).
 BEARING_BOUND, RANGE_BOUND = math.radians(4.0), 0.05
-
-
-@pytest.fixture(scope="module")
-def lab_files():
-    hardware = load_hardware("hardware/lab.toml")
-    calibration = load_calibration("calibration/lab.toml", hardware)
-    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
-    return hardware, replace(calibration, lidars=bounds)
 
 
 def completed_scans(revolutions, rng, scene, offsets=(0.0, 0.061, 0.122), clock_offset_s=0.0):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hilloc.config import ConfigError, QRelaxedUpdate, load_calibration, load_hardware
+from hilloc.config import ConfigError, QRelaxedUpdate, load_calibration
 from hilloc.estimators.qrelaxed import ConstraintWindow, WindowEntry
 from hilloc.geometry import ConvexPolygon
 from hilloc.live.pipeline import LabPipeline
@@ -18,14 +18,6 @@ from hilloc.simulation.scene import Scene
 from exact_oracle import contains
 
 BEARING_BOUND, RANGE_BOUND = math.radians(4.0), 0.05  # as tests/test_pipeline.py: noise plus the bar's radius
-
-
-@pytest.fixture(scope="module")
-def lab_files():
-    hardware = load_hardware("hardware/lab.toml")
-    calibration = load_calibration("calibration/lab.toml", hardware)
-    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
-    return hardware, replace(calibration, lidars=bounds)
 
 
 #: Where lidar 3's chair leg stands from the bar: far (the plain update empties the set) and near

@@ -9,10 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_pipeline import BEARING_BOUND, RANGE_BOUND
 from test_streaming import PERIOD, cluttered, sectors
 
-from hilloc.config import load_calibration, load_hardware
 from hilloc.live.pipeline import LabPipeline
 from hilloc.perception.bar_detector import DetectorConfig
 from hilloc.perception.sweep import MAX_GAP_S
@@ -22,14 +20,6 @@ from hilloc.simulation.scans import simulate_scan
 from exact_oracle import contains
 
 E_A, E_R = math.radians(1.0), 0.02
-
-
-@pytest.fixture(scope="module")
-def lab_files():
-    hardware = load_hardware("hardware/lab.toml")
-    calibration = load_calibration("calibration/lab.toml", hardware)
-    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
-    return hardware, replace(calibration, lidars=bounds)
 
 
 def _without(scan, t0, t1):

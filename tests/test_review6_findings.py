@@ -13,10 +13,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_pipeline import BEARING_BOUND, E_A, E_R, RANGE_BOUND
+from test_pipeline import E_A, E_R
 from test_streaming import PERIOD, sectors
 
-from hilloc.config import load_calibration, load_hardware
 from hilloc.frames import LidarScan
 from hilloc.live.pipeline import LabPipeline, _elapsed_at_most, whole_turn_rad
 from hilloc.perception.bar_detector import BarDetection, DetectorConfig
@@ -28,14 +27,6 @@ from hilloc.simulation.world import Pose2D
 from exact_oracle import contains
 
 OFFSETS = (0.0, 0.061, 0.122)
-
-
-@pytest.fixture(scope="module")
-def lab_files():
-    hardware = load_hardware("hardware/lab.toml")
-    calibration = load_calibration("calibration/lab.toml", hardware)
-    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
-    return hardware, replace(calibration, lidars=bounds)
 
 
 def parked(at: tuple[float, float], from_s: float = 1.0):

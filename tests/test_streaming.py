@@ -27,14 +27,6 @@ from exact_oracle import contains, contains_all
 PERIOD = 1 / 5.5
 
 
-@pytest.fixture(scope="module")
-def lab_files():
-    hardware = load_hardware("hardware/lab.toml")
-    calibration = load_calibration("calibration/lab.toml", hardware)
-    bounds = tuple(replace(c, bearing_bound_rad=BEARING_BOUND, range_bound_m=RANGE_BOUND) for c in calibration.lidars)
-    return hardware, replace(calibration, lidars=bounds)
-
-
 def sectors(scan, sizes):
     """The scan cut into consecutive sectors of the given sizes (cycled), as a reader streams them."""
     k, start, n = 0, 0, len(scan)

@@ -488,14 +488,8 @@ class LabPipeline:
                               StepStatus(True), late_by, False, self.localizer.state, newest)  # fmt: skip
         else:
             status = self._late_update(measurement, late_by)
-        reinitialized = False
-        if not status.ok:
-            self.empty_events.append(status)
-            self.localizer.reinitialize([self._restart_set()])
-            self.reinitializations += 1
-            reinitialized = True
-        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
-                          self.localizer.state, newest)  # fmt: skip
+        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by,
+                          self._restart_if_empty(status), self.localizer.state, newest)  # fmt: skip
 
     def _fold_q_relaxed(self, lidar_id: str, detections: tuple[BarDetection, ...], measurement: dict,
                         t: float, time_bound_s: float, newest: float) -> StepResult:  # fmt: skip
@@ -522,15 +516,20 @@ class LabPipeline:
             [window.relaxed(state.markers[0], grown)],
             f"all but {window.outliers} of the last {len(grown)} lidar updates (q-relaxed update)",
         )
-        reinitialized = False
         if not status.ok:
             window.clear()
-            self.empty_events.append(status)
-            self.localizer.reinitialize([self._restart_set()])
-            self.reinitializations += 1
-            reinitialized = True
-        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by, reinitialized,
-                          self.localizer.state, newest)  # fmt: skip
+        return StepResult(self.steps, lidar_id, self.time_s, detections, status, late_by,
+                          self._restart_if_empty(status), self.localizer.state, newest)  # fmt: skip
+
+    def _restart_if_empty(self, status: StepStatus) -> bool:
+        """After an empty set (reported in ``status``), start over from ``_restart_set``;
+        whether it did."""
+        if status.ok:
+            return False
+        self.empty_events.append(status)
+        self.localizer.reinitialize([self._restart_set()])
+        self.reinitializations += 1
+        return True
 
     def _restart_set(self) -> ConvexPolygon:
         """Where the marker can be after an assumption was violated: the field, cut to what
