@@ -316,6 +316,18 @@ class Cabin:
     offset_angles_q3: int
 
 
+def _capsule_frame_ok(raw: bytes | bytearray, offset: int, size: int) -> bool:
+    """A capsule of ``size`` bytes at ``offset`` with its sync nibbles (0xA, 0x5) and the XOR
+    checksum of its payload right (express, dense and ultra capsules alike)."""
+    if offset < 0 or len(raw) - offset < size:
+        return False
+    b0, b1 = raw[offset], raw[offset + 1]
+    if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
+        return False
+    expected = (b0 & 0xF) | ((b1 & 0xF) << 4)
+    return ExpressCapsule.checksum_of(raw[offset + 2 : offset + size]) == expected
+
+
 @dataclass(frozen=True)
 class ExpressCapsule:
     """An 84-byte capsule of the legacy express scan: sync nibbles 0xA, 0x5, a 4+4-bit
@@ -338,13 +350,7 @@ class ExpressCapsule:
     @classmethod
     def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
         """Sync nibbles and checksum right (the start angle is range-checked by ``decode``)."""
-        if offset < 0 or len(raw) - offset < cls.SIZE:
-            return False
-        b0, b1 = raw[offset], raw[offset + 1]
-        if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
-            return False
-        expected = (b0 & 0xF) | ((b1 & 0xF) << 4)
-        return cls.checksum_of(raw[offset + 2 : offset + cls.SIZE]) == expected
+        return _capsule_frame_ok(raw, offset, cls.SIZE)
 
     @classmethod
     def decode(cls, raw: bytes | bytearray, offset: int = 0) -> ExpressCapsule:
@@ -485,13 +491,7 @@ class UltraCapsule:
 
     @classmethod
     def is_valid_frame(cls, raw: bytes | bytearray, offset: int = 0) -> bool:
-        if offset < 0 or len(raw) - offset < cls.SIZE:
-            return False
-        b0, b1 = raw[offset], raw[offset + 1]
-        if (b0 >> 4) != 0xA or (b1 >> 4) != 0x5:
-            return False
-        expected = (b0 & 0xF) | ((b1 & 0xF) << 4)
-        return ExpressCapsule.checksum_of(raw[offset + 2 : offset + cls.SIZE]) == expected
+        return _capsule_frame_ok(raw, offset, cls.SIZE)
 
     @classmethod
     def decode(cls, raw: bytes | bytearray, offset: int = 0) -> UltraCapsule:
